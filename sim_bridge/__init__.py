@@ -1,0 +1,1 @@
+"""PyBullet stand-in for the paper's 3-DOF arm and its eye-in-hand camera."""

@@ -1,0 +1,73 @@
+"""What every node's executable shares: start-up, clean shutdown, diagnostics, stamps."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable, Mapping
+
+import rclpy
+from builtin_interfaces.msg import Time as TimeMsg
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+from vtrack_ros.nodes.params import ParameterError
+
+OK = DiagnosticStatus.OK
+WARN = DiagnosticStatus.WARN
+ERROR = DiagnosticStatus.ERROR
+STALE = DiagnosticStatus.STALE
+
+
+def run(make_node: Callable[[], Node], argv: list[str] | None = None) -> int:
+    """Init rclpy with ``argv`` (``--ros-args`` included), build the node and spin it.
+
+    A :class:`ParameterError` at start-up prints one line naming the parameter and exits 2.
+    SIGINT/SIGTERM shut down cleanly (``destroy_node`` runs, so nodes can finalise files).
+    """
+    rclpy.init(args=sys.argv if argv is None else argv)
+    node: Node | None = None
+    try:
+        node = make_node()
+        rclpy.spin(node)
+    except ParameterError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def seconds(stamp: TimeMsg) -> float:
+    """A message stamp in seconds."""
+    return stamp.sec + 1e-9 * stamp.nanosec
+
+
+def stamp(t: float) -> TimeMsg:
+    """Seconds to a message stamp."""
+    sec = int(t // 1)
+    return TimeMsg(sec=sec, nanosec=min(int(round((t - sec) * 1e9)), 999_999_999))
+
+
+def diagnostic(
+    node: Node,
+    level: bytes | int,
+    message: str,
+    values: Mapping[str, object] | None = None,
+    name: str | None = None,
+) -> DiagnosticArray:
+    """A one-status DiagnosticArray stamped with the node's clock."""
+    status = DiagnosticStatus(
+        level=level if isinstance(level, bytes) else bytes([level]),
+        name=name or f"vtrack/{node.get_name()}",
+        message=message,
+        hardware_id=node.get_name(),
+        values=[KeyValue(key=k, value=str(v)) for k, v in (values or {}).items()],
+    )
+    array = DiagnosticArray(status=[status])
+    array.header.stamp = node.get_clock().now().to_msg()
+    return array

@@ -1,0 +1,44 @@
+"""Default topic names (every one remappable) and what each carries.
+
+One place for the names the nodes, the recorder and the analysis share.
+"""
+
+# inputs from the robot and camera
+JOINT_STATES = "/joint_states"  # sensor_msgs/JointState
+IMAGE = "/camera/image_raw"  # sensor_msgs/Image
+CAMERA_INFO = "/camera/camera_info"  # sensor_msgs/CameraInfo
+# vision -> controller
+FEATURE = "/vtrack/feature"  # geometry_msgs/PointStamped: x = u, y = v [px]; stamp = image stamp
+DEBUG_IMAGE = "/vtrack/debug_image"  # sensor_msgs/Image
+# controller -> robot
+EFFORT_COMMAND = "/vtrack/effort_command"  # sensor_msgs/JointState: name, effort [N m]
+EFFORT_CONTROLLER = "/effort_controller/commands"  # std_msgs/Float64MultiArray, `joints` order
+# controller state, for recording and analysis
+IMAGE_ERROR = "/vtrack/image_error"  # geometry_msgs/Vector3Stamped: x = du, y = dv [px]
+S_Y = "/vtrack/s_y"  # geometry_msgs/Vector3Stamped: x, y [px/s]
+XI = "/vtrack/xi"  # geometry_msgs/Vector3Stamped: observer error xi (x, y)
+Z_HAT = "/vtrack/z_hat"  # geometry_msgs/Vector3Stamped: x = estimated depth z_hat [m]
+OBJECT_ESTIMATE = "/vtrack/object_estimate"  # geometry_msgs/PointStamped: x_hat, base frame
+PHI_HAT = "/vtrack/phi_hat"  # std_msgs/Float64MultiArray: estimated dynamic parameters
+TIMING = "/vtrack/timing"  # geometry_msgs/Vector3Stamped: x = step compute [s],
+#                            y = period since last step [s], z = feature age [s]
+DIAGNOSTICS = "/diagnostics"  # diagnostic_msgs/DiagnosticArray
+# simulation only
+GROUND_TRUTH = "/vtrack/ground_truth/object"  # geometry_msgs/PointStamped, base frame
+CLOCK = "/clock"  # rosgraph_msgs/Clock
+
+RECORDED = (
+    JOINT_STATES,
+    CAMERA_INFO,
+    FEATURE,
+    EFFORT_COMMAND,
+    GROUND_TRUTH,
+    IMAGE_ERROR,
+    S_Y,
+    XI,
+    Z_HAT,
+    OBJECT_ESTIMATE,
+    PHI_HAT,
+    TIMING,
+    DIAGNOSTICS,
+)

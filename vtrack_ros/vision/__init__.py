@@ -1,0 +1,1 @@
+"""vtrack_ros.vision."""
