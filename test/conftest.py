@@ -1,0 +1,84 @@
+"""Shared test fixtures: isolated ROS 2 domains and processes that always get cleaned up."""
+
+from __future__ import annotations
+
+import itertools
+import os
+import signal
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+# In-process rclpy tests use this process's own domain; discovery never leaves the host.
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+os.environ["ROS_DOMAIN_ID"] = str(1 + os.getpid() % 100)
+_domains = itertools.count(start=101 + os.getpid() % 50)
+
+
+@pytest.fixture
+def ros_env() -> dict[str, str]:
+    """Environment for child ROS processes: a domain of their own, localhost discovery."""
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(next(_domains) % 230 + 1)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["PYTHONUNBUFFERED"] = "1"
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")])
+    return env
+
+
+class Processes:
+    """Starts ``vtrack node NAME`` (or any command) in its own process group; kills at exit."""
+
+    def __init__(self, env: dict[str, str], logdir: Path) -> None:
+        self.env = env
+        self.logdir = logdir
+        self.procs: list[subprocess.Popen] = []
+
+    def node(self, name: str, *ros_args: str) -> subprocess.Popen:
+        """Start node ``name`` with ``--ros-args *ros_args``; output goes to a log file."""
+        cmd = [sys.executable, "-m", "vtrack_ros.cli", "node", name, "--ros-args", *ros_args]
+        return self.start(cmd, log=name)
+
+    def start(self, cmd: list[str], log: str = "proc") -> subprocess.Popen:
+        out = open(self.logdir / f"{log}-{len(self.procs)}.log", "w")  # noqa: SIM115
+        proc = subprocess.Popen(
+            cmd, env=self.env, stdout=out, stderr=subprocess.STDOUT, start_new_session=True
+        )
+        self.procs.append(proc)
+        return proc
+
+    def log(self, proc: subprocess.Popen) -> str:
+        """What a started process printed so far."""
+        i = self.procs.index(proc)
+        matches = sorted(self.logdir.glob(f"*-{i}.log"))
+        return matches[0].read_text() if matches else ""
+
+    def stop(self, proc: subprocess.Popen, sig: int = signal.SIGINT, timeout: float = 10) -> int:
+        """Signal a process and wait for it; kill it if it does not exit in time."""
+        if proc.poll() is None:
+            os.killpg(proc.pid, sig)
+            try:
+                proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait(5)
+        return proc.returncode
+
+    def close(self) -> None:
+        for proc in self.procs:
+            self.stop(proc, signal.SIGINT, timeout=5)
+
+
+@pytest.fixture
+def processes(ros_env: dict[str, str], tmp_path: Path) -> Iterator[Processes]:
+    """Start ROS processes in an isolated domain; all of them are stopped after the test."""
+    procs = Processes(ros_env, tmp_path)
+    try:
+        yield procs
+    finally:
+        procs.close()
