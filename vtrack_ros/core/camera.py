@@ -1,0 +1,107 @@
+"""Pinhole camera on the end-effector: intrinsics K, hand-eye transform, projection M (Sec. II).
+
+Conventions: the camera frame is the ROS optical frame (+z forward, +x right, +y down);
+image coordinates y = (u, v) in pixels. ``T_ec`` is the pose of the camera frame in the
+end-effector frame, so a point p_e in end-effector coordinates is p_c = T_ec⁻¹ p_e in camera
+coordinates and  M = K [R_ce | t_ce]  with  [R_ce | t_ce] = (T_ec⁻¹)[:3].
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+# The paper's calibration (Sec. IV): alpha, gamma, u0, v0 [px]
+PAPER_INTRINSICS = (2182.0, 2186.0, 340.0, 199.0)
+PAPER_RESOLUTION = (640, 400)
+
+
+def intrinsic_matrix(fx: float, fy: float, cx: float, cy: float) -> np.ndarray:
+    """K (3, 3) from focal lengths and principal point [px]; raises for non-positive focals."""
+    if not (fx > 0 and fy > 0) or not np.all(np.isfinite([fx, fy, cx, cy])):
+        raise ValueError(f"camera intrinsics need finite fx, fy > 0; got {fx}, {fy}, {cx}, {cy}")
+    return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+
+
+@dataclass(frozen=True)
+class Camera:
+    """Intrinsics ``K`` (3, 3), image size, and hand-eye pose ``T_ec`` (4, 4)."""
+
+    K: np.ndarray
+    width: int = PAPER_RESOLUTION[0]
+    height: int = PAPER_RESOLUTION[1]
+    T_ec: np.ndarray = field(default_factory=lambda: np.eye(4))
+
+    @classmethod
+    def from_intrinsics(
+        cls,
+        fx: float,
+        fy: float,
+        cx: float,
+        cy: float,
+        width: int = PAPER_RESOLUTION[0],
+        height: int = PAPER_RESOLUTION[1],
+        T_ec: np.ndarray | None = None,
+    ) -> Camera:
+        return cls(intrinsic_matrix(fx, fy, cx, cy), width, height, _pose(T_ec))
+
+    @classmethod
+    def from_camera_info(
+        cls, k: Sequence[float], width: int, height: int, T_ec: np.ndarray | None = None
+    ) -> Camera:
+        """From a CameraInfo's row-major ``k`` (9 values) and size."""
+        k = np.asarray(k, dtype=float).reshape(3, 3)
+        return cls.from_intrinsics(k[0, 0], k[1, 1], k[0, 2], k[1, 2], width, height, T_ec)
+
+    @classmethod
+    def paper(cls, T_ec: np.ndarray | None = None) -> Camera:
+        return cls.from_intrinsics(*PAPER_INTRINSICS, *PAPER_RESOLUTION, T_ec=T_ec)
+
+    @property
+    def M(self) -> np.ndarray:
+        """Perspective projection matrix (3, 4) = K [R_ce | t_ce] (eq. 1)."""
+        return self.K @ np.linalg.inv(self.T_ec)[:3]
+
+    @property
+    def P(self) -> np.ndarray:
+        """First two rows of M (2, 4)."""
+        return self.M[:2]
+
+    @property
+    def m3(self) -> np.ndarray:
+        """Third row of M (4,)."""
+        return self.M[2]
+
+    @property
+    def principal_point(self) -> np.ndarray:
+        """(u0, v0) (2,) [px], the default desired image position y_d."""
+        return self.K[:2, 2].copy()
+
+    def project(self, T_e: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, float]:
+        """Image position y (2,) and depth z of base-frame point x (3,) or (4,) (eqs. 1-2).
+
+        ``T_e`` (4, 4) is the end-effector pose in the base frame. z ≤ 0 means behind the camera.
+        """
+        xh = np.append(x, 1.0) if len(x) == 3 else np.asarray(x, dtype=float)
+        p = self.M @ np.linalg.solve(T_e, xh)
+        return p[:2] / p[2], float(p[2])
+
+    def in_image(self, y: np.ndarray, margin: float = 0.0) -> bool:
+        """Whether pixel position y lies inside the image, ``margin`` px from the border."""
+        return bool(
+            margin <= y[0] <= self.width - 1 - margin and margin <= y[1] <= self.height - 1 - margin
+        )
+
+
+def _pose(T: np.ndarray | None) -> np.ndarray:
+    if T is None:
+        return np.eye(4)
+    T = np.asarray(T, dtype=float)
+    if T.shape != (4, 4) or not np.allclose(T[3], [0, 0, 0, 1]):
+        raise ValueError("hand-eye transform must be a 4x4 homogeneous matrix")
+    R = T[:3, :3]
+    if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+        raise ValueError("hand-eye transform's rotation is not a rotation matrix")
+    return T
