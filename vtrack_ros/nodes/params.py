@@ -114,9 +114,8 @@ class Param:
                     self._check_length(items)
                     return items
                 numbers = [self._number(v) for v in items]
-                if self.per_axis:
-                    if len(numbers) != self.per_axis:
-                        raise ValueError(f"got {len(numbers)} values, expected {self.per_axis}")
+                if self.per_axis and len(numbers) != self.per_axis:
+                    raise ValueError(f"got {len(numbers)} values, expected {self.per_axis}")
                 self._check_length(numbers)
                 return numbers
             if self.per_axis is not None:
@@ -178,7 +177,9 @@ def declare(node: Node, specs: Sequence[Param]) -> dict[str, Any]:
         values[spec.name] = spec.check(param.value)
     known = {spec.name for spec in specs} | {"use_sim_time"}
     overrides = getattr(node, "_parameter_overrides", {}) or {}
-    unknown = sorted(name for name in overrides if name not in known and not name.startswith("qos_"))
+    unknown = sorted(
+        name for name in overrides if name not in known and not name.startswith("qos_")
+    )
     if unknown:
         raise ParameterError(
             f"unknown parameter '{unknown[0]}' for node '{node.get_name()}'; known: "

@@ -50,7 +50,7 @@ def seconds(stamp: TimeMsg) -> float:
 def stamp(t: float) -> TimeMsg:
     """Seconds to a message stamp."""
     sec = int(t // 1)
-    return TimeMsg(sec=sec, nanosec=min(int(round((t - sec) * 1e9)), 999_999_999))
+    return TimeMsg(sec=sec, nanosec=min(round((t - sec) * 1e9), 999_999_999))
 
 
 def diagnostic(
