@@ -9,9 +9,12 @@ import rclpy
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 
 from vtrack_ros.nodes.params import ParameterError
+
+RCLError = _rclpy.RCLError
 
 OK = DiagnosticStatus.OK
 WARN = DiagnosticStatus.WARN
@@ -35,6 +38,10 @@ def run(make_node: Callable[[], Node], argv: list[str] | None = None) -> int:
         return 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RCLError:
+        # a signal can invalidate the context between two waits of the executor
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             node.destroy_node()
