@@ -1,0 +1,232 @@
+"""Recorder node: serialized messages of chosen topics into a rosbag2 bag, without rosbag2.
+
+For installs that have rclpy but not ``ros2 bag``. Writes a rosbag2 bag (metadata version 9,
+MCAP storage by default) with the ``rosbags`` library; every connection carries the full
+message definition and the RIHS01 type hash of ROS 2 Jazzy, and the publishers' offered QoS,
+so Jazzy's ``ros2 bag info`` / ``ros2 bag play`` can read it.
+
+- Subscriptions are raw (serialized CDR bytes are written as received, never deserialized),
+  reliable unless every publisher is best effort, with a deep queue (``queue_depth``).
+- Topics that appear later are found by polling the graph every ``poll_period`` s; a topic is
+  subscribed once it has a publisher (whose type and QoS decide the subscription's).
+- Log time of a message = the node's clock when it is taken. With ``use_sim_time`` the bag is
+  in sim time; messages taken before the first ``/clock`` are stamped 0 (not wall time: mixing
+  the two time bases would put 56 years between the first and later messages and break
+  ``ros2 bag play``).
+- SIGINT/SIGTERM: ``destroy_node`` first drains what the subscriptions still hold, then closes
+  the bag (MCAP summary and footer, ``metadata.yaml``) and logs the per-topic counts.
+- Every ``flush_period`` s the open MCAP chunk is closed and written to the OS, so a SIGKILL
+  loses at most that much: what is on disk is then a valid MCAP data section (header, schemas,
+  channels, chunks with their message indexes) without summary, footer and ``metadata.yaml``;
+  ``mcap recover`` / ``ros2 bag reindex`` rebuild those. With sqlite3 storage a flush commits
+  the transaction.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.subscription import Subscription
+from rosbags.interfaces import (
+    Connection,
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2.storage_mcap import McapWriter
+from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
+from rosbags.typesys import Stores, get_typestore
+
+from vtrack_ros import topics
+from vtrack_ros.nodes.params import Param, ParameterError, declare
+from vtrack_ros.nodes.runtime import OK, WARN, diagnostic, run
+
+PARAMS = (
+    Param("topics", list(topics.RECORDED), "topics to record (each subscribed when it appears)"),
+    Param("output", "", "bag directory to create; empty: rosbag2_YYYY_MM_DD-HH_MM_SS"),
+    Param("storage", "mcap", "rosbag2 storage plugin", choices=("mcap", "sqlite3")),
+    Param("queue_depth", 10000, "subscription queue depth (keep last)", min=1, max=1_000_000),
+    Param("poll_period", 0.5, "period of looking for new topics [s]", min=0.0, exclusive_min=True),
+    Param("flush_period", 1.0, "period of writing to disk [s]", min=0.0, exclusive_min=True),
+    Param("diagnostics_period", 1.0, "period of /diagnostics with counts [s]; 0: off", min=0.0),
+)
+
+
+def to_bag_qos(qos: QoSProfile) -> Qos:
+    """An rclpy QoS profile as rosbags writes it into ``offered_qos_profiles``."""
+
+    def duration(d: Any) -> QosTime:
+        sec, nsec = divmod(d.nanoseconds, 1_000_000_000)
+        return QosTime(sec=sec, nsec=nsec)
+
+    return Qos(
+        history=QosHistory[qos.history.name],
+        depth=qos.depth,
+        reliability=QosReliability[qos.reliability.name],
+        durability=QosDurability[qos.durability.name],
+        deadline=duration(qos.deadline),
+        lifespan=duration(qos.lifespan),
+        liveliness=QosLiveliness[qos.liveliness.name],
+        liveliness_lease_duration=duration(qos.liveliness_lease_duration),
+        avoid_ros_namespace_conventions=qos.avoid_ros_namespace_conventions,
+    )
+
+
+def subscription_qos(offered: list[QoSProfile], depth: int) -> QoSProfile:
+    """Reliable unless every publisher is best effort; transient local if every one is."""
+    best_effort = bool(offered) and all(
+        q.reliability == ReliabilityPolicy.BEST_EFFORT for q in offered
+    )
+    latched = bool(offered) and all(
+        q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered
+    )
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+    )
+
+
+def message_class(msgtype: str) -> type:
+    """``pkg/msg/Name`` to its Python class (needed for the type support even when raw)."""
+    package, _, name = msgtype.rpartition("/")
+    return getattr(importlib.import_module(package.replace("/", ".")), name)
+
+
+def flush(writer: Writer) -> None:
+    """Put what the writer holds on disk (a complete MCAP chunk; a sqlite3 commit)."""
+    storage = writer.storage
+    if isinstance(storage, McapWriter):
+        if storage.chunk.msgs:  # a chunk without messages would carry no time range
+            storage.close_chunk()
+        storage.bio.flush()
+    elif isinstance(storage, Sqlite3Writer):
+        storage.conn.commit()
+
+
+class Recorder(Node):
+    """Records ``topics`` into the bag ``output``; closes it in :meth:`destroy_node`."""
+
+    def __init__(self) -> None:
+        super().__init__("recorder")
+        self.p = declare(self, PARAMS)
+        self.path = Path(self.p["output"] or time.strftime("rosbag2_%Y_%m_%d-%H_%M_%S"))
+        if self.path.exists():
+            raise ParameterError(f"parameter 'output': {self.path} exists already")
+        self.typestore = get_typestore(Stores.ROS2_JAZZY)
+        self.writer = Writer(
+            self.path, version=9, storage_plugin=StoragePlugin[self.p["storage"].upper()]
+        )
+        self.writer.open()
+        self.wanted = list(dict.fromkeys(self.p["topics"]))
+        self.skipped: set[str] = set()
+        self.subs: dict[str, tuple[Subscription, Connection]] = {}
+        self.counts: dict[str, int] = {}
+        self.create_timer(self.p["poll_period"], self.discover)
+        self.create_timer(self.p["flush_period"], lambda: flush(self.writer))
+        if self.p["diagnostics_period"] > 0:
+            self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
+            self.create_timer(self.p["diagnostics_period"], self.publish_diagnostics)
+        self.discover()
+        self.get_logger().info(f"recording {len(self.wanted)} topics into {self.path}")
+
+    def discover(self) -> None:
+        """Subscribe to every wanted topic that has got a publisher."""
+        for topic in self.wanted:
+            if topic in self.subs or topic in self.skipped:
+                continue
+            publishers = self.get_publishers_info_by_topic(topic)
+            if publishers:
+                self.subscribe(topic, publishers)
+
+    def subscribe(self, topic: str, publishers: list) -> None:
+        msgtype = publishers[0].topic_type
+        same = [p for p in publishers if p.topic_type == msgtype]
+        if len(same) < len(publishers):
+            self.get_logger().warning(f"{topic}: several types published, recording {msgtype}")
+        try:
+            cls = message_class(msgtype)
+            msgdef, _ = self.typestore.generate_msgdef(msgtype, ros_version=2)
+            rihs01 = self.typestore.hash_rihs01(msgtype)
+        except Exception as exc:  # unknown to the Jazzy typestore or not importable
+            self.get_logger().error(f"{topic}: cannot record type {msgtype}: {exc}")
+            self.skipped.add(topic)
+            return
+        offered_hash = str(getattr(same[0], "topic_type_hash", "") or "")
+        if offered_hash.startswith("RIHS01_") and offered_hash != rihs01:
+            self.get_logger().warning(
+                f"{topic}: publisher's type hash {offered_hash} differs from Jazzy's {rihs01}"
+            )
+        offered = [p.qos_profile for p in same]
+        conn = self.writer.add_connection(
+            topic,
+            msgtype,
+            msgdef=msgdef,
+            rihs01=rihs01,
+            offered_qos_profiles=[to_bag_qos(q) for q in offered],
+        )
+        self.counts[topic] = 0
+        sub = self.create_subscription(
+            cls,
+            topic,
+            lambda data, t=topic, c=conn: self.write(t, c, data),
+            subscription_qos(offered, self.p["queue_depth"]),
+            raw=True,
+        )
+        self.subs[topic] = (sub, conn)
+        self.get_logger().info(f"recording {topic} [{msgtype}]")
+
+    def write(self, topic: str, conn: Connection, data: bytes) -> None:
+        self.writer.write(conn, self.get_clock().now().nanoseconds, data)
+        self.counts[topic] += 1
+
+    def drain(self) -> None:
+        """Write what the subscriptions received but the executor has not taken yet."""
+        for topic, (sub, conn) in self.subs.items():
+            with sub.handle:  # rclpy's own way of taking a message (executors.py)
+                while (taken := sub.handle.take_message(sub.msg_type, True)) is not None:
+                    self.write(topic, conn, taken[0])
+
+    def missing(self) -> list[str]:
+        return [t for t in self.wanted if t not in self.subs]
+
+    def publish_diagnostics(self) -> None:
+        values = {t: self.counts.get(t, 0) for t in self.wanted}
+        missing = self.missing()
+        message = f"{sum(self.counts.values())} messages on {len(self.subs)} topics"
+        if missing:
+            message += f"; {len(missing)} topics not seen yet"
+        self.diag_pub.publish(diagnostic(self, WARN if self.skipped else OK, message, values))
+
+    def destroy_node(self) -> None:
+        if self.writer.storage is not None:
+            self.drain()
+            self.writer.close()
+            lines = [f"  {t}: {self.counts.get(t, 0)}" for t in self.wanted]
+            report = f"bag {self.path} closed; messages per topic:\n" + "\n".join(lines)
+            # after a signal the context is shut down and /rosout can no longer be published
+            if self.context.ok():
+                self.get_logger().info(report)
+            else:
+                print(report, file=sys.stderr)
+        super().destroy_node()
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run(Recorder, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
