@@ -1,0 +1,134 @@
+"""Blob masks, sub-pixel centroids and the disc cut by the image border.
+
+Pixel coordinates: pixel (row i, column j) covers [j - 0.5, j + 0.5] x [i - 0.5, i + 0.5], so
+its centre is (u, v) = (j, i), as in OpenCV and ``sensor_msgs/CameraInfo``.
+
+The centroid is edge-weighted: pixels well inside the blob count 1, pixels of the one-pixel
+band around its edge count their coverage, estimated by linear interpolation of a score
+(linear in the pixel colour, so it mixes linearly with anti-aliasing) between the local
+background level and the local inside level. Interior noise and shading then do not move the
+centroid, and the edge pixels give the sub-pixel position.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+_K3 = np.ones((3, 3), np.uint8)
+
+
+def hsv_mask(rgb: np.ndarray, low: tuple[int, int, int], high: tuple[int, int, int]) -> np.ndarray:
+    """(H, W) uint8 mask (255 = inside the HSV box) of an (H, W, 3) RGB image.
+
+    OpenCV units: hue 0-180, saturation and value 0-255. A hue range with low > high wraps
+    around 180 (red: low 170, high 10).
+    """
+    hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
+    if low[0] <= high[0]:
+        return cv2.inRange(hsv, low, high)
+    upper = cv2.inRange(hsv, (low[0], low[1], low[2]), (180, high[1], high[2]))
+    lower = cv2.inRange(hsv, (0, low[1], low[2]), (high[0], high[1], high[2]))
+    return cv2.bitwise_or(upper, lower)
+
+
+def hue_centre(low: float, high: float) -> float:
+    """Middle of an OpenCV hue range (0-180, wrapping when low > high), in radians."""
+    span = (high - low) % 180
+    return math.radians(2.0 * ((low + span / 2) % 180))
+
+
+def chroma_score(rgb: np.ndarray, hue: float) -> np.ndarray:
+    """(H, W) float32 chroma of an RGB image along the hue direction ``hue`` [rad].
+
+    Opponent colour axes a = R - (G + B)/2, b = (G - B) sqrt(3)/2; the score is
+    a cos(hue) + b sin(hue): linear in RGB, zero for grey, proportional to brightness.
+    """
+    c, s = math.cos(hue), math.sin(hue)
+    r3 = math.sqrt(3.0) / 2
+    m = np.array([[c, -0.5 * c + r3 * s, -0.5 * c - r3 * s]], np.float32)
+    return cv2.transform(rgb.astype(np.float32), m)
+
+
+def circularity(mask: np.ndarray) -> float:
+    """Roundness in [0, 1] of a binary (H, W) mask: 1 for a disc, ~0.95 for a square.
+
+    Product of the fill ratio (area over that of the ellipse with the same second moments)
+    and the axis ratio sqrt(lambda_min / lambda_max).
+    """
+    m = cv2.moments(mask, binaryImage=True)
+    area = m["m00"]
+    if area <= 0:
+        return 0.0
+    a, b, c = m["mu20"] / area, m["mu11"] / area, m["mu02"] / area
+    root = math.sqrt(((a - c) / 2) ** 2 + b * b)
+    big, small = (a + c) / 2 + root, (a + c) / 2 - root
+    # a single pixel has zero moments but the variance 1/12 of its area along each axis
+    big, small = big + 1 / 12, small + 1 / 12
+    fill = area / (4 * math.pi * math.sqrt(big * small))
+    return float(min(fill, 1.0 / fill) * math.sqrt(small / big))
+
+
+def refine(score: np.ndarray, blob: np.ndarray) -> tuple[float, float, float]:
+    """Edge-weighted centroid (x, y) and area [px] of one blob in ROI coordinates.
+
+    score: (H, W) float32, higher inside the target; blob: (H, W) uint8 mask of the blob, with
+    at least two pixels of margin to the ROI's sides where the ROI is not the image border.
+    """
+    core = cv2.erode(blob, _K3, borderType=cv2.BORDER_REPLICATE)
+    grown = cv2.dilate(blob, _K3)
+    ring = cv2.dilate(grown, _K3) & ~grown
+    band = (grown > 0) & (core == 0)
+    lo = float(np.median(score[ring > 0])) if ring.any() else float(score[band].min())
+    weights = (core > 0).astype(np.float32)
+    if weights.any():
+        # local inside level: the mean of the nearest core pixels (within 3x3, else 5x5)
+        hi = np.full(int(band.sum()), float(score[core > 0].mean()), np.float32)
+        for k in (5, 3):
+            num = cv2.boxFilter(score * weights, -1, (k, k), normalize=False)[band]
+            den = cv2.boxFilter(weights, -1, (k, k), normalize=False)[band]
+            hi = np.where(den > 0, num / np.maximum(den, 1e-6), hi)
+    else:
+        hi = float(score[blob > 0].max())
+    weights[band] = np.clip((score[band] - lo) / np.maximum(hi - lo, 1e-6), 0.0, 1.0)
+    area = float(weights.sum())
+    ys, xs = np.nonzero(weights)
+    w = weights[ys, xs]
+    return float(w @ xs) / area, float(w @ ys) / area, area
+
+
+def _segment(t: float) -> tuple[float, float]:
+    """Area F(t) / R^2 and centroid offset G(t) / R of the part x > -t R of a unit disc."""
+    root = math.sqrt(max(1.0 - t * t, 0.0))
+    area = math.pi / 2 + t * root + math.asin(t)
+    return area, (2.0 / 3.0) * root**3 / area
+
+
+def truncated_disc(area: float, depth: float) -> tuple[float, float]:
+    """Centre distance from the border and radius of a disc cut by a straight image border.
+
+    ``area``: visible area [px^2]; ``depth``: distance of the visible centroid from the
+    border line [px]. Returns (d, R) with d < 0 when the centre lies outside the image.
+    Solves A / c^2 = F(t) / (t + G(t))^2 for t = d / R by bisection (it decreases in t).
+    """
+
+    def ratio(t: float) -> float:
+        f, g = _segment(t)
+        return f / (t + g) ** 2
+
+    target = area / depth**2
+    if target <= math.pi:  # the whole disc is visible (tangent at most)
+        radius = math.sqrt(area / math.pi)
+        return depth, radius
+    lo, hi = -1.0 + 1e-9, 1.0
+    for _ in range(60):
+        mid = (lo + hi) / 2
+        if ratio(mid) > target:
+            lo = mid
+        else:
+            hi = mid
+    t = (lo + hi) / 2
+    radius = depth / (t + _segment(t)[1])
+    return t * radius, radius
