@@ -1,0 +1,286 @@
+"""Metrics on arrays with known answers; bag reading, plot and report on bags written here."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore
+
+from vtrack_ros import topics
+from vtrack_ros.analysis import metrics, plot, report
+from vtrack_ros.analysis.bag import BagError, load
+
+TS = get_typestore(Stores.ROS2_JAZZY)
+RATE = 50.0  # Hz
+DURATION = 6.0  # s
+T0 = 100.0  # first stamp [s]
+PHI0 = np.array([0.005, 0.167, 0.1, 2.0, 0.03])  # scales differ by 400x
+
+
+# --- metrics on arrays -----------------------------------------------------------------------
+
+
+def test_rms_and_max_only_after_settle() -> None:
+    t = np.arange(10.0)
+    dy = np.zeros((10, 2))
+    dy[:5] = [300.0, 400.0]  # |dy| = 500 before t = 5
+    dy[5:, 0] = [3.0, -3.0, 3.0, -3.0, 4.0]
+    dy[9, 1] = 3.0  # |dy| = 5 at t = 9
+    assert metrics.image_error_max_px(t, dy, settle=5.0) == pytest.approx(5.0)
+    assert metrics.image_error_rms_px(t, dy, settle=5.0) == pytest.approx(np.sqrt((4 * 9 + 25) / 5))
+    assert metrics.image_error_max_px(t, dy, settle=0.0) == pytest.approx(500.0)
+    assert np.isnan(metrics.image_error_rms_px(t, dy, settle=20.0))
+
+
+def test_settle_time_is_when_error_stays_below_threshold() -> None:
+    t = np.linspace(0.0, 10.0, 1001)
+    e = 100.0 * np.exp(-t)  # below 5 px from ln(20) = 3.0 s on
+    dy = np.stack([0.6 * e, 0.8 * e], axis=1)
+    assert metrics.settle_time_s(t, dy, 5.0) == pytest.approx(np.log(20.0), abs=0.011)
+    dy[700] = [6.0, 0.0]  # a blip at t = 7 s resets it
+    assert metrics.settle_time_s(t, dy, 5.0) == pytest.approx(7.01)
+    assert metrics.settle_time_s(t, dy, 200.0) == pytest.approx(0.0)
+    dy[-1] = [0.0, 5.0]  # not below at the end: never settled
+    assert metrics.settle_time_s(t, dy, 5.0) is None
+
+
+def test_torque_peak_and_divergence() -> None:
+    tau = np.array([[0.1, -0.7, 0.2], [0.3, 0.5, -0.2]])
+    assert metrics.torque_peak_nm(tau) == pytest.approx(0.7)
+    small = np.full((100, 2), 1.0)
+    assert not metrics.diverged(small, tau)
+    assert metrics.diverged(small, tau * np.nan)
+    bad = small.copy()
+    bad[50, 0] = np.nan
+    assert metrics.diverged(bad)
+    bad = small.copy()
+    bad[50, 0] = metrics.DIVERGE_BOUND_PX + 1.0  # a wild excursion
+    assert metrics.diverged(bad)
+    bad = small.copy()
+    bad[-10:] = [0.0, metrics.DIVERGE_END_PX + 10.0]  # large over the last 10 %
+    assert metrics.diverged(bad)
+    bad[-10] = 0.0  # mean of the last 10 samples: 0.9 * (END_PX + 10)
+    mean = 0.9 * (metrics.DIVERGE_END_PX + 10.0)
+    assert not metrics.diverged(bad, end_px=mean + 0.1)
+    assert metrics.diverged(bad, end_px=mean - 0.1)
+    assert metrics.diverged(np.empty((0, 2)))
+
+
+def test_periods_missed() -> None:
+    period = np.full(100, 0.01)
+    period[[10, 20]] = [0.02, 0.031]  # one and two periods skipped
+    period[30] = 0.014  # late, but not a whole period
+    assert metrics.periods_missed(period) == 3
+    assert metrics.periods_missed(np.empty(0)) == 0
+
+
+def test_summarize_keys_and_json_safety() -> None:
+    t = np.linspace(0.0, 4.0, 401)
+    dy = np.stack([50.0 * np.exp(-2 * t), np.zeros_like(t)], axis=1)
+    s = metrics.summarize(t, dy, np.ones((3, 3)))
+    assert s["settle_s"] == pytest.approx(2.0)  # default: second half of the run
+    assert s["image_error_max_px"] == pytest.approx(50.0 * np.exp(-4.0), rel=1e-3)
+    assert s["torque_peak_nm"] == 1.0 and s["diverged"] is False
+    s = metrics.summarize(t[:0], dy[:0])
+    assert s["image_error_rms_px"] is None and s["diverged"] is True
+    json.dumps(s, allow_nan=False)
+
+
+# --- a bag like one of the demo's ------------------------------------------------------------
+
+
+def _stamped(cls: str, t: float, **fields):
+    Header = TS.types["std_msgs/msg/Header"]
+    Time = TS.types["builtin_interfaces/msg/Time"]
+    sec = int(t)
+    header = Header(stamp=Time(sec=sec, nanosec=round((t - sec) * 1e9)), frame_id="base")
+    return TS.types[cls](header=header, **fields)
+
+
+def synthetic_run(n: int) -> dict[str, np.ndarray]:
+    """A converging run: t, dy, x_hat, truth, phi (numbers the tests check against)."""
+    t = np.arange(n) / RATE
+    decay = np.exp(-1.5 * t)
+    dy = np.stack([80.0 * decay + 0.5 * np.sin(4 * t), -50.0 * decay], axis=1)
+    truth = np.stack([0.45 + 0.04 * np.cos(2 * t), 0.04 * np.sin(2 * t), 0.1 + 0 * t], axis=1)
+    x_hat = truth + 0.2 * decay[:, None]
+    phi = PHI0 * (1 + 0.5 * (1 - decay[:, None]) * np.arange(1, 6) / 5)
+    return {"t": t, "dy": dy, "x_hat": x_hat, "truth": truth, "phi": phi}
+
+
+def write_bag(path: Path, storage: StoragePlugin = StoragePlugin.MCAP, *, log_offset: float = 0.0):
+    """Write the synthetic run; log times = stamps + ``log_offset`` (e.g. a wall clock)."""
+    n = int(DURATION * RATE)
+    run = synthetic_run(n)
+    V3, P, Pt = (
+        "geometry_msgs/msg/Vector3",
+        "geometry_msgs/msg/Point",
+        "geometry_msgs/msg/PointStamped",
+    )
+    V3S, JS = "geometry_msgs/msg/Vector3Stamped", "sensor_msgs/msg/JointState"
+    F64 = "std_msgs/msg/Float64MultiArray"
+    with Writer(path, version=9, storage_plugin=storage) as w:
+        conns = {
+            topic: w.add_connection(topic, msgtype, typestore=TS)
+            for topic, msgtype in [
+                (topics.IMAGE_ERROR, V3S),
+                (topics.OBJECT_ESTIMATE, Pt),
+                (topics.GROUND_TRUTH, Pt),
+                (topics.PHI_HAT, F64),
+                (topics.EFFORT_COMMAND, JS),
+                (topics.TIMING, V3S),
+                (topics.DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray"),
+            ]
+        }
+        Layout = TS.types["std_msgs/msg/MultiArrayLayout"]
+        for i in range(n):
+            t = T0 + run["t"][i]
+            msgs = {
+                topics.IMAGE_ERROR: _stamped(V3S, t, vector=TS.types[V3](*run["dy"][i], 0.0)),
+                topics.OBJECT_ESTIMATE: _stamped(Pt, t, point=TS.types[P](*run["x_hat"][i])),
+                topics.GROUND_TRUTH: _stamped(Pt, t, point=TS.types[P](*run["truth"][i])),
+                topics.PHI_HAT: TS.types[F64](
+                    layout=Layout(dim=[], data_offset=0), data=run["phi"][i]
+                ),
+                topics.EFFORT_COMMAND: _stamped(
+                    JS,
+                    t,
+                    name=["joint1", "joint2", "joint3"],
+                    position=np.empty(0),
+                    velocity=np.empty(0),
+                    effort=np.array([0.1, -0.2, 0.3]) * (2.0 if i == 7 else 1.0),
+                ),
+                topics.TIMING: _stamped(
+                    V3S, t, vector=TS.types[V3](0.001, 0.04 if i == 30 else 1 / RATE, 0.0)
+                ),
+            }
+            for topic, msg in msgs.items():
+                log = round((t + log_offset) * 1e9) + 1000  # logged a microsecond later
+                w.write(conns[topic], log, TS.serialize_cdr(msg, msg.__msgtype__))
+        diag = TS.types["diagnostic_msgs/msg/DiagnosticArray"]
+        status = TS.types["diagnostic_msgs/msg/DiagnosticStatus"]
+        kv = TS.types["diagnostic_msgs/msg/KeyValue"]
+        st = status(
+            level=1,
+            name="vtrack/controller",
+            message="saturated",
+            hardware_id="c",
+            values=[kv(key="joint", value="joint2")],
+        )
+        array = _stamped("diagnostic_msgs/msg/DiagnosticArray", T0 + 1.0, status=[st])
+        w.write(
+            conns[topics.DIAGNOSTICS],
+            int((T0 + 1.0 + log_offset) * 1e9),
+            TS.serialize_cdr(array, diag.__msgtype__),
+        )
+    return run
+
+
+@pytest.fixture(scope="module")
+def bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("bags") / "run"
+    write_bag(path)
+    return path
+
+
+@pytest.mark.parametrize("storage", [StoragePlugin.MCAP, StoragePlugin.SQLITE3])
+def test_load_gives_series_on_a_common_time_axis(tmp_path: Path, storage: StoragePlugin) -> None:
+    # log times on a wall clock far from the stamps, as with `ros2 bag record` of a sim-time run
+    run = write_bag(tmp_path / "run", storage, log_offset=1.7e9)
+    rec = load(tmp_path / "run")
+    n = len(run["t"])
+    assert rec.t0 == pytest.approx(T0)
+    err = rec.series["image_error"]
+    np.testing.assert_allclose(err.t, run["t"], atol=1e-6)
+    np.testing.assert_allclose(err.v, run["dy"])
+    np.testing.assert_allclose(rec.series["object_estimate"].v, run["x_hat"])
+    np.testing.assert_allclose(rec.series["ground_truth"].v, run["truth"])
+    phi = rec.series["phi_hat"]  # no header: times come from the log times, mapped
+    np.testing.assert_allclose(phi.t, run["t"], atol=1e-5)
+    np.testing.assert_allclose(phi.v, run["phi"])
+    assert rec.series["effort_command"].labels == ("joint1", "joint2", "joint3")
+    assert rec.counts[topics.IMAGE_ERROR] == n and rec.counts[topics.DIAGNOSTICS] == 1
+    assert "feature" not in rec.series and rec.get("z_hat") is None
+    (d,) = rec.diagnostics
+    assert (d.level, d.message, d.values, d.t) == (1, "saturated", {"joint": "joint2"}, 1.0)
+
+
+def test_joint_states_are_placed_by_name(tmp_path: Path) -> None:
+    js = "sensor_msgs/msg/JointState"
+    with Writer(tmp_path / "b", version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        c = w.add_connection(topics.JOINT_STATES, js, typestore=TS)
+        for i, names in enumerate([["a", "b"], ["b", "a"], ["a"]]):
+            pos = np.array([1.0, 2.0][: len(names)])
+            msg = _stamped(
+                js, 1.0 + i, name=names, position=pos, velocity=np.empty(0), effort=np.empty(0)
+            )
+            w.write(c, i, TS.serialize_cdr(msg, js))
+    q = load(tmp_path / "b").series["joint_position"]
+    np.testing.assert_array_equal(q.v, [[1.0, 2.0], [2.0, 1.0], [1.0, np.nan]])
+    assert q.labels == ("a", "b")
+    assert np.isnan(load(tmp_path / "b").series["joint_velocity"].v).all()
+
+
+def test_not_a_bag(tmp_path: Path) -> None:
+    with pytest.raises(BagError):
+        load(tmp_path / "nothing")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(BagError):
+        load(tmp_path / "empty")
+    assert report.main([str(tmp_path / "nothing")]) == 2
+    assert plot.main([str(tmp_path / "nothing")]) == 2
+
+
+def test_report_metrics_of_the_bag(bag: Path, tmp_path: Path, capsys) -> None:
+    out_json, out_md = tmp_path / "summary.json", tmp_path / "summary.md"
+    assert (
+        report.main([str(bag), "--settle", "3", "--json", str(out_json), "--md", str(out_md)]) == 0
+    )
+    s = json.loads(out_json.read_text())
+    run = synthetic_run(int(DURATION * RATE))
+    late = run["t"] >= 3.0
+    e = np.linalg.norm(run["dy"], axis=1)
+    assert s["image_error_rms_px"] == pytest.approx(np.sqrt(np.mean(e[late] ** 2)), rel=1e-6)
+    assert s["image_error_max_px"] == pytest.approx(e[late].max(), rel=1e-6)
+    settled = np.flatnonzero(e >= 5.0)[-1] + 1
+    assert s["settle_time_s"] == pytest.approx(run["t"][settled], abs=1e-6)
+    assert s["torque_peak_nm"] == pytest.approx(0.6)
+    assert s["diverged"] is False
+    assert s["control_periods_missed"] == 1
+    assert s["diagnostics"] == {"warn": 1, "error": 0, "stale": 0}
+    assert s["message_counts"][topics.PHI_HAT] == len(run["t"])
+    md = out_md.read_text()
+    assert "| image_error_rms_px |" in md and f"`{topics.PHI_HAT}`" in md
+    printed = capsys.readouterr().out
+    assert "image_error_rms_px" in printed and topics.IMAGE_ERROR in printed
+
+
+def test_plot_writes_a_png(bag: Path, tmp_path: Path) -> None:
+    out = tmp_path / "figure.png"
+    assert plot.main([str(bag), "-o", str(out)]) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 20_000
+
+
+def test_plot_of_a_bag_with_only_image_errors(tmp_path: Path) -> None:
+    v3s = "geometry_msgs/msg/Vector3Stamped"
+    with Writer(tmp_path / "b", version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        c = w.add_connection(topics.IMAGE_ERROR, v3s, typestore=TS)
+        for i in range(20):
+            v = TS.types["geometry_msgs/msg/Vector3"](float(i), 0.0, 0.0)
+            w.write(c, i, TS.serialize_cdr(_stamped(v3s, 1.0 + i, vector=v), v3s))
+    assert plot.main([str(tmp_path / "b")]) == 0  # default output next to the bag
+    assert (tmp_path / "figure.png").exists()
+
+
+def test_phi_normalised_only_when_scales_differ() -> None:
+    phi = np.array([[1.0, 2.0], [2.0, 3.0]])
+    same, divided = plot.normalised(phi)
+    assert not divided and same is phi
+    phi = np.array([[0.01, 2.0, 0.0], [0.02, 3.0, 4.0]])
+    out, divided = plot.normalised(phi)
+    assert divided
+    np.testing.assert_allclose(out, [[1.0, 1.0, 0.0], [2.0, 1.5, 1.0]])

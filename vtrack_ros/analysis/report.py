@@ -1,0 +1,128 @@
+"""``vtrack report BAG [--settle S] [--json out.json] [--md out.md]``: metrics of a recorded run.
+
+The keys of :func:`vtrack_ros.analysis.metrics.summarize` (the same as ``vtrack simulate``),
+computed from ``/vtrack/image_error`` and ``/vtrack/effort_command``, plus what only a bag
+has: control periods missed (from ``/vtrack/timing``), compute time, diagnostics by level and
+per-topic message counts. The real-time factor is not in a sim-time bag; ``vtrack demo`` adds it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vtrack_ros.analysis.bag import BagError, Recording, load
+from vtrack_ros.analysis.metrics import SETTLE_THRESHOLD_PX, periods_missed, summarize
+
+LEVELS = ("ok", "warn", "error", "stale")
+
+
+def summary(
+    rec: Recording, settle: float | None = None, threshold_px: float = SETTLE_THRESHOLD_PX
+) -> dict[str, Any]:
+    """Summary of a recording, JSON-ready."""
+    err, tau = rec.get("image_error"), rec.get("effort_command")
+    t = err.t if err is not None else np.empty(0)
+    dy = err.v if err is not None else np.empty((0, 2))
+    out = summarize(t, dy, tau.v if tau is not None else None, settle, threshold_px)
+    timing = rec.get("timing")
+    if timing is not None and len(timing.t):
+        compute_ms = 1e3 * timing.v[:, 0]
+        out["control_periods_missed"] = periods_missed(timing.v[:, 1])
+        out["control_period_s"] = float(np.nanmedian(timing.v[:, 1]))
+        out["compute_time_p50_ms"] = float(np.nanpercentile(compute_ms, 50))
+        out["compute_time_p99_ms"] = float(np.nanpercentile(compute_ms, 99))
+    levels = [min(d.level, 3) for d in rec.diagnostics]
+    out["diagnostics"] = {name: levels.count(i) for i, name in enumerate(LEVELS) if i}
+    out["message_counts"] = dict(sorted(rec.counts.items()))
+    out["bag"] = str(rec.path)
+    return {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in out.items()}
+
+
+def _fmt(value: Any) -> str:
+    if value is None:
+        return "–"
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return str(value)
+
+
+UNITS = {
+    "image_error_rms_px": "px",
+    "image_error_max_px": "px",
+    "settle_time_s": "s",
+    "torque_peak_nm": "N m",
+    "settle_s": "s",
+    "settle_threshold_px": "px",
+    "duration_s": "s",
+    "control_period_s": "s",
+    "compute_time_p50_ms": "ms",
+    "compute_time_p99_ms": "ms",
+}
+
+
+def text(s: dict[str, Any]) -> str:
+    """Plain-text table for the terminal."""
+    lines = [f"run {s['bag']}"]
+    scalars = [(k, v) for k, v in s.items() if not isinstance(v, dict) and k != "bag"]
+    lines += [f"  {k:<22} {_fmt(v):>10} {UNITS.get(k, '')}" for k, v in scalars]
+    lines.append(
+        "  diagnostics            " + ", ".join(f"{k} {v}" for k, v in s["diagnostics"].items())
+    )
+    lines.append("  messages per topic")
+    lines += [f"    {topic:<32} {n:>8}" for topic, n in s["message_counts"].items()]
+    return "\n".join(lines)
+
+
+def markdown(s: dict[str, Any]) -> str:
+    """The summary for people: metrics table, diagnostics, message counts."""
+    verdict = "**diverged**" if s["diverged"] else "converged"
+    lines = [
+        f"# Run summary: `{s['bag']}`",
+        "",
+        f"Result: {verdict}. Image error over t ≥ {_fmt(s['settle_s'])} s; settled when |Δy| "
+        f"stays below {_fmt(s['settle_threshold_px'])} px.",
+        "",
+        "| metric | value | unit |",
+        "|---|---:|---|",
+    ]
+    skip = {"bag", "diverged", "diagnostics", "message_counts"}
+    lines += [f"| {k} | {_fmt(v)} | {UNITS.get(k, '')} |" for k, v in s.items() if k not in skip]
+    lines += ["", "| diagnostics level | statuses |", "|---|---:|"]
+    lines += [f"| {k} | {v} |" for k, v in s["diagnostics"].items()]
+    lines += ["", "| topic | messages |", "|---|---:|"]
+    lines += [f"| `{topic}` | {n} |" for topic, n in s["message_counts"].items()]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="vtrack report", description=__doc__.splitlines()[0])
+    parser.add_argument("bag", type=Path, help="rosbag2 bag directory")
+    parser.add_argument(
+        "--settle", type=float, help="metrics over t >= S [s] (default: half the run)"
+    )
+    parser.add_argument(
+        "--threshold",
+        type=float,
+        default=SETTLE_THRESHOLD_PX,
+        help=f"settled when |dy| stays below this [px] (default {SETTLE_THRESHOLD_PX:g})",
+    )
+    parser.add_argument("--json", type=Path, help="write the summary as JSON here")
+    parser.add_argument("--md", type=Path, help="write the summary as Markdown here")
+    args = parser.parse_args(argv)
+    try:
+        s = summary(load(args.bag), args.settle, args.threshold)
+    except BagError as exc:
+        print(f"vtrack report: {exc}", file=sys.stderr)
+        return 2
+    print(text(s))
+    if args.json:
+        args.json.write_text(json.dumps(s, indent=2, allow_nan=False) + "\n")
+    if args.md:
+        args.md.write_text(markdown(s))
+    return 0
