@@ -11,10 +11,10 @@ vision:
     hsv_high: [10.0, 255.0, 255.0]
     # bright / dark: grey level above / below which a pixel belongs to the target
     threshold: 128
-    # blob checks: area [px] and roundness (1: disc, ~0.95: square, ~0.7: 2:1 ellipse)
+    # blob checks: area [px] and roundness (1: disc, 0.95: square, 0.5: 2:1 ellipse)
     min_area: 10.0
     max_area: 200000.0
-    min_circularity: 0.6
+    min_circularity: 0.5
     # aruco: predefined dictionary and marker id (-1: any, the largest or nearest one)
     aruco_dictionary: DICT_4X4_50
     aruco_id: -1

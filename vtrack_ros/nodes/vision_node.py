@@ -37,7 +37,7 @@ PARAMS = (
     Param("threshold", 128, "bright/dark: grey level threshold", min=0, max=255),
     Param("min_area", 10.0, "smallest blob area [px]", min=1.0),
     Param("max_area", 200000.0, "largest blob area [px]", min=1.0),
-    Param("min_circularity", 0.6, "least roundness of a blob (1: disc)", min=0.0, max=1.0),
+    Param("min_circularity", 0.5, "least roundness (1: disc, 0.5: 2:1 ellipse)", min=0.0, max=1.0),
     Param("aruco_dictionary", "DICT_4X4_50", "aruco: dictionary", choices=dictionary_names()),
     Param("aruco_id", -1, "aruco: marker id; -1: any", min=-1, max=100000),
     Param("use_window", True, "search around the prediction first, then the full image"),
@@ -76,8 +76,9 @@ def detector_config(values: dict[str, Any]) -> DetectorConfig:
 class VisionNode(Node):
     """Images in, feature points out; all detection is in :class:`Detector`."""
 
-    def __init__(self) -> None:
-        super().__init__("vision")
+    def __init__(self, **kwargs: Any) -> None:
+        """``kwargs`` go to :class:`rclpy.node.Node` (e.g. ``parameter_overrides`` in tests)."""
+        super().__init__("vision", **kwargs)
         self._values = declare(self, PARAMS)
         self._configure(self._values)
         watch(self, PARAMS, self._on_change)

@@ -53,7 +53,7 @@ def chroma_score(rgb: np.ndarray, hue: float) -> np.ndarray:
 
 
 def circularity(mask: np.ndarray) -> float:
-    """Roundness in [0, 1] of a binary (H, W) mask: 1 for a disc, ~0.95 for a square.
+    """Roundness in [0, 1] of a binary (H, W) mask: 1 disc, 0.95 square, 0.5 2:1 ellipse.
 
     Product of the fill ratio (area over that of the ellipse with the same second moments)
     and the axis ratio sqrt(lambda_min / lambda_max).

@@ -41,7 +41,7 @@ class DetectorConfig:
     threshold: int = 128
     min_area: float = 10.0
     max_area: float = 200_000.0
-    min_circularity: float = 0.6
+    min_circularity: float = 0.5
     aruco_dictionary: str = "DICT_4X4_50"
     aruco_id: int = -1
 

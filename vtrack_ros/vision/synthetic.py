@@ -95,3 +95,52 @@ def red_frame(
     rng = np.random.default_rng(seed)
     frame = draw_disc(texture(height, width, rng), u, v, radius, RED, light)
     return finish(frame, sigma, rng)
+
+
+def marker_frame(
+    height: int,
+    width: int,
+    u: float,
+    v: float,
+    side: float,
+    marker_id: int = 7,
+    dictionary: str = "DICT_4X4_50",
+    angle: float = 0.0,
+    sigma: float = 0.0,
+    seed: int = 0,
+) -> np.ndarray:
+    """(H, W) uint8 grey frame: an ArUco marker of ``side`` [px] (black square) centred at
+    (u, v), rotated by ``angle`` [rad], with a white quiet zone, on a textured background.
+
+    Drawn on an 8x supersampled patch and averaged down (exact area sampling of the warp).
+    """
+    rng = np.random.default_rng(seed)
+    image = texture(height, width, rng).mean(axis=-1)
+    f, m = 8, 120
+    code = cv2.aruco.generateImageMarker(
+        cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, dictionary)), marker_id, m
+    )
+    pad = m // 3
+    src = cv2.copyMakeBorder(code, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=255)
+    half = math.ceil(side * 0.9) + 2
+    x0, y0 = math.floor(u) - half, math.floor(v) - half
+    n = 2 * half + 1
+    scale = side * f / m
+    c, s = math.cos(angle) * scale, math.sin(angle) * scale
+    centre_src = pad + (m - 1) / 2
+    cx, cy = (u - x0 + 0.5) * f - 0.5, (v - y0 + 0.5) * f - 0.5
+    affine = np.array(
+        [
+            [c, -s, cx - c * centre_src + s * centre_src],
+            [s, c, cy - s * centre_src - c * centre_src],
+        ]
+    )
+    ones = np.full(src.shape, 255, np.uint8)
+    hi = cv2.warpAffine(src, affine, (n * f, n * f), flags=cv2.INTER_LINEAR).astype(np.float32)
+    cover = cv2.warpAffine(ones, affine, (n * f, n * f), flags=cv2.INTER_LINEAR) / 255.0
+    hi_lo = cv2.resize(hi, (n, n), interpolation=cv2.INTER_AREA)
+    cov_lo = cv2.resize(cover.astype(np.float32), (n, n), interpolation=cv2.INTER_AREA)
+    ys, xs = slice(max(y0, 0), min(y0 + n, height)), slice(max(x0, 0), min(x0 + n, width))
+    sub = (slice(ys.start - y0, ys.stop - y0), slice(xs.start - x0, xs.stop - x0))
+    image[ys, xs] = image[ys, xs] * (1 - cov_lo[sub]) + hi_lo[sub]
+    return finish(image, sigma, rng)
