@@ -21,6 +21,7 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     SetParametersResult,
 )
+from rclpy.exceptions import InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -173,7 +174,14 @@ def declare(node: Node, specs: Sequence[Param]) -> dict[str, Any]:
     values: dict[str, Any] = {}
     for spec in specs:
         default = list(spec.default) if isinstance(spec.default, tuple) else spec.default
-        param = node.declare_parameter(spec.name, default, spec.descriptor())
+        try:
+            param = node.declare_parameter(spec.name, default, spec.descriptor())
+        except InvalidParameterValueException:  # rclpy's own check of the descriptor's range
+            override = (getattr(node, "_parameter_overrides", {}) or {}).get(spec.name)
+            value = default if override is None else override.value
+            raise ParameterError(
+                f"parameter '{spec.name}': got {value!r}; allowed: {spec.allowed()}"
+            ) from None
         values[spec.name] = spec.check(param.value)
     known = {spec.name for spec in specs} | {"use_sim_time"}
     overrides = getattr(node, "_parameter_overrides", {}) or {}
