@@ -1,0 +1,184 @@
+"""The recorder node as a process: every message published on a recorded topic is in the bag."""
+
+from __future__ import annotations
+
+import signal
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+import yaml
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PointStamped, Vector3Stamped
+from rclpy.context import Context
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import Stores, get_typestore
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+pytestmark = pytest.mark.ros
+
+N = 300
+TOPICS = {  # topic -> type, one of each kind the controller publishes
+    "/t/point": PointStamped,
+    "/t/array": Float64MultiArray,
+    "/t/joints": JointState,
+    "/t/diag": DiagnosticArray,
+}
+LATE = "/t/late"  # appears only after the recorder runs
+BEST_EFFORT = "/t/best_effort"
+BURST = "/t/burst"  # published right before the signal: still in the queues when it comes
+N_BURST = 3000
+
+
+@pytest.fixture
+def node(ros_env: dict[str, str]) -> Iterator[Node]:
+    """An in-process node in the child processes' domain."""
+    context = Context()
+    rclpy.init(context=context, domain_id=int(ros_env["ROS_DOMAIN_ID"]))
+    node = Node("publisher", context=context)
+    try:
+        yield node
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+
+
+def _wait(condition, timeout: float = 20.0, what: str = "") -> None:
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what}")
+        time.sleep(0.05)
+
+
+def _message(cls: type, i: int):
+    if cls is PointStamped:
+        msg = PointStamped()
+        msg.point.x = float(i)
+    elif cls is Float64MultiArray:
+        msg = Float64MultiArray(data=[float(i), 2.0 * i, -1.0])
+    elif cls is JointState:
+        msg = JointState(name=["joint1", "joint2", "joint3"], effort=[float(i), 0.0, 1.0])
+    elif cls is DiagnosticArray:
+        msg = DiagnosticArray(status=[DiagnosticStatus(level=b"\x01", name=f"s{i}")])
+    else:
+        msg = Vector3Stamped()
+        msg.vector.x = float(i)
+    return msg
+
+
+def _publish(pubs: dict, count: int) -> None:
+    for i in range(count):
+        for topic, pub in pubs.items():
+            pub.publish(_message(TOPICS.get(topic, Vector3Stamped), i))
+        if i % 50 == 0:
+            time.sleep(0.01)  # a burst, but not one that only a socket buffer would hold
+
+
+def _record(processes, node: Node, bag: Path, sig: int) -> dict[str, int]:
+    wanted = [*TOPICS, LATE, BEST_EFFORT, BURST, "/t/never"]
+    rec = processes.node(
+        "recorder",
+        "-p", f"output:={bag}",
+        "-p", f"topics:=[{', '.join(wanted)}]",
+        "-p", "poll_period:=0.1",
+        "-p", "flush_period:=0.2",
+    )  # fmt: skip
+    pubs = {t: node.create_publisher(cls, t, 10) for t, cls in TOPICS.items()}
+    best = node.create_publisher(
+        Vector3Stamped, BEST_EFFORT, QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+    )
+    burst = node.create_publisher(Float64MultiArray, BURST, N_BURST)
+    every = [*pubs.values(), best, burst]
+    _wait(
+        lambda: all(p.get_subscription_count() for p in every), what="the recorder's subscriptions"
+    )
+    _publish(pubs, N)
+    late = node.create_publisher(Vector3Stamped, LATE, 10)
+    _wait(lambda: late.get_subscription_count() > 0, what=f"the recorder to find {LATE}")
+    _publish({LATE: late}, N)
+    for i in range(N):
+        best.publish(_message(Vector3Stamped, i))
+        time.sleep(0.0005)
+    for pub in [*pubs.values(), late]:
+        assert pub.wait_for_all_acked(Duration(seconds=10))
+    mcap = bag / f"{bag.name}.mcap"
+    _wait(lambda: mcap.exists() and mcap.stat().st_size > 20_000, what="a flush to disk")
+    assert rec.poll() is None, processes.log(rec)
+    for i in range(N_BURST):
+        burst.publish(Float64MultiArray(data=[float(i)]))
+    assert burst.wait_for_all_acked(Duration(seconds=10))
+    assert processes.stop(rec, sig) == 0, processes.log(rec)
+    log = processes.log(rec)
+    assert "Traceback" not in log, log
+    assert f"{LATE}: {N}" in log  # the counts at the end
+    with AnyReader([bag]) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        xs = [
+            reader.deserialize(raw, c.msgtype).point.x
+            for c, _, raw in reader.messages(
+                [c for c in reader.connections if c.topic == "/t/point"]
+            )
+        ]
+    np.testing.assert_array_equal(xs, np.arange(N))  # all, in order, intact
+    return counts
+
+
+@pytest.mark.timeout(90)
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_bag_is_complete_after_signal(processes, node: Node, tmp_path: Path, sig: int) -> None:
+    bag = tmp_path / "bag"
+    counts = _record(processes, node, bag, sig)
+    for topic in [*TOPICS, LATE]:
+        assert counts[topic] == N, topic
+    assert counts[BURST] == N_BURST
+    assert 0 < counts[BEST_EFFORT] <= N  # recorded at all: the subscription matched best effort
+    assert "/t/never" not in counts
+    _check_metadata(bag, node)
+
+
+def _check_metadata(bag: Path, node: Node) -> None:
+    """metadata.yaml and the MCAP schemas hold what Jazzy's ``ros2 bag info/play`` reads."""
+    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert info["version"] == 9 and info["storage_identifier"] == "mcap"
+    assert info["relative_file_paths"] == ["bag.mcap"]
+    assert (bag / "bag.mcap").exists()
+    store = get_typestore(Stores.ROS2_JAZZY)
+    topics = {t["topic_metadata"]["name"]: t for t in info["topics_with_message_count"]}
+    assert info["message_count"] == sum(t["message_count"] for t in topics.values())
+    types = {**{t: c.__module__.split(".")[0] + "/msg/" + c.__name__ for t, c in TOPICS.items()}}
+    types[LATE] = types[BEST_EFFORT] = "geometry_msgs/msg/Vector3Stamped"
+    types[BURST] = "std_msgs/msg/Float64MultiArray"
+    for name, msgtype in types.items():
+        meta = topics[name]["topic_metadata"]
+        assert meta["type"] == msgtype
+        assert meta["serialization_format"] == "cdr"
+        assert meta["type_description_hash"] == store.hash_rihs01(msgtype)
+        # the hash rclpy itself gives the type: what Jazzy's ros2 bag checks against
+        (endpoint,) = node.get_publishers_info_by_topic(name)
+        assert meta["type_description_hash"] == str(endpoint.topic_type_hash)
+        (qos,) = meta["offered_qos_profiles"]
+        expected = "best_effort" if name == BEST_EFFORT else "reliable"
+        assert qos["reliability"] == expected and qos["durability"] == "volatile"
+        assert {"history", "depth", "deadline", "lifespan", "liveliness"} <= set(qos)
+    with AnyReader([bag]) as reader:  # full message definitions are in the MCAP schemas
+        for conn in reader.connections:
+            assert conn.msgdef.data.startswith(
+                store.generate_msgdef(conn.msgtype, ros_version=2)[0]
+            )
+
+
+@pytest.mark.timeout(60)
+def test_existing_output_is_refused(processes, tmp_path: Path) -> None:
+    (tmp_path / "bag").mkdir()
+    rec = processes.node("recorder", "-p", f"output:={tmp_path / 'bag'}")
+    assert rec.wait(30) == 2
+    assert "parameter 'output'" in processes.log(rec)
+    assert not any((tmp_path / "bag").iterdir())
