@@ -229,6 +229,11 @@ class World:
         return self.arm.effort_limit
 
     @property
+    def base_frame(self) -> str:
+        """Name of the URDF's root link, the frame of joint-space poses and the target."""
+        return self.client.getBodyInfo(self.arm.body)[0].decode()
+
+    @property
     def t(self) -> float:
         """Simulated time [s] since the start."""
         return self._steps * self.dt
