@@ -11,14 +11,17 @@ import numpy as np
 import pytest
 import rclpy
 import yaml
+from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped, Vector3Stamped
 from rclpy.context import Context
 from rclpy.duration import Duration
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -182,3 +185,39 @@ def test_existing_output_is_refused(processes, tmp_path: Path) -> None:
     assert rec.wait(30) == 2
     assert "parameter 'output'" in processes.log(rec)
     assert not any((tmp_path / "bag").iterdir())
+
+
+@pytest.mark.timeout(60)
+def test_log_times_are_sim_time(processes, node: Node, tmp_path: Path) -> None:
+    bag = tmp_path / "bag"
+    rec = processes.node(
+        "recorder",
+        "-p", f"output:={bag}",
+        "-p", "topics:=[/t/point]",
+        "-p", "use_sim_time:=true",
+        "-p", "poll_period:=0.1",
+        "-p", "diagnostics_period:=0.1",
+    )  # fmt: skip
+    clock = node.create_publisher(Clock, "/clock", 10)
+    stamps: list[int] = []
+    node.create_subscription(
+        DiagnosticArray, "/diagnostics", lambda m: stamps.append(m.header.stamp.sec), 10
+    )
+    pub = node.create_publisher(PointStamped, "/t/point", 10)
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+
+    def recorder_at_sim_time() -> bool:  # its /diagnostics are stamped with its clock
+        clock.publish(Clock(clock=TimeMsg(sec=1000)))
+        executor.spin_once(timeout_sec=0.05)
+        return bool(stamps) and stamps[-1] == 1000
+
+    _wait(recorder_at_sim_time, what="the recorder's clock at 1000 s")
+    _wait(lambda: pub.get_subscription_count() > 0, what="the recorder's subscription")
+    for i in range(N):
+        pub.publish(_message(PointStamped, i))
+    assert pub.wait_for_all_acked(Duration(seconds=10))
+    assert processes.stop(rec, signal.SIGINT) == 0, processes.log(rec)
+    with AnyReader([bag]) as reader:
+        times = [t for _, t, _ in reader.messages()]
+    assert times == [1000 * 10**9] * N
