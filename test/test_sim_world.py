@@ -1,0 +1,268 @@
+"""The ROS-free PyBullet world: projection, torque response, determinism, camera effects."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from sim_bridge.render import DiscRenderer, gl_projection, sphere_coverage
+from sim_bridge.world import ImageOptions, World, WorldConfig
+from vtrack_ros.core.camera import Camera
+from vtrack_ros.core.robot import RobotModel
+from vtrack_ros.core.trajectories import TrajectorySpec, make_trajectory
+
+pytestmark = pytest.mark.filterwarnings("ignore:link link1. URDF inertia")
+
+# target image positions (u, v) [px] and depths [m]: all four corners, near and far
+TARGET_PIXELS = [
+    (100, 80, 0.6),
+    (540, 320, 0.6),
+    (110, 330, 0.8),
+    (530, 90, 0.5),
+    (320, 200, 0.25),
+    (300, 150, 0.35),
+]
+OFF_CENTRE = (2182.0, 2186.0, 250.3, 262.7)  # principal point far from the image centre
+
+
+def red_mask(image: np.ndarray) -> np.ndarray:
+    r, g, b = (image[:, :, i].astype(int) for i in range(3))
+    return (r > 100) & (g < 70) & (b < 70)
+
+
+def target_points(camera: Camera, T_wc: np.ndarray) -> list[np.ndarray]:
+    """World points whose images are TARGET_PIXELS."""
+    Kinv = np.linalg.inv(camera.K)
+    return [(T_wc @ np.append(z * Kinv @ [u, v, 1.0], 1.0))[:3] for u, v, z in TARGET_PIXELS]
+
+
+def centroid(weights: np.ndarray, r0: int = 0, c0: int = 0) -> np.ndarray:
+    rows, cols = np.indices(weights.shape)
+    w = weights / weights.sum()
+    return np.array([(w * (cols + c0)).sum(), (w * (rows + r0)).sum()])
+
+
+@pytest.fixture(scope="module", params=["paper", "off-centre"])
+def tiny_world(request):
+    intrinsics = OFF_CENTRE if request.param == "off-centre" else WorldConfig().intrinsics
+    with World(WorldConfig(renderer="tiny", intrinsics=intrinsics)) as world:
+        yield world
+
+
+def test_gl_projection_maps_pixels_to_ndc():
+    """P sends a camera point projecting to pixel (u, v) to the NDC of that pixel's sample."""
+    cam = Camera.from_intrinsics(*OFF_CENTRE, *WorldConfig().resolution)
+    P = gl_projection(cam, 0.05, 20.0, sample=(0.5, 0.5))
+    X = np.array([0.03, -0.02, 0.5])
+    (u, v), _ = cam.project(np.eye(4), X)
+    clip = P @ np.array([X[0], -X[1], -X[2], 1.0])  # the point in OpenGL's eye frame
+    ndc = clip[:3] / clip[3]
+    assert ndc[0] == pytest.approx(2 * (u + 0.5) / cam.width - 1, abs=1e-12)
+    assert ndc[1] == pytest.approx(1 - 2 * (v + 0.5) / cam.height, abs=1e-12)
+    assert -1 < ndc[2] < 1
+
+
+def test_tiny_renderer_centroid_matches_pinhole(tiny_world):
+    """TinyRenderer draws the sphere where Camera.project puts its centre (< 0.5 px)."""
+    world = tiny_world
+    T = world.camera_pose()
+    errors = []
+    for x in target_points(world.camera, T):
+        mask = red_mask(world.renderer.render([(T, x)]))
+        assert mask.sum() > 500, f"target at {x} not seen"
+        assert not (mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any())
+        y, _ = world.camera.project(T, x)
+        errors.append(np.linalg.norm(centroid(mask.astype(float)) - y))
+    assert max(errors) < 0.5, errors
+
+
+def test_fast_renderer_agrees_with_tiny_renderer(tiny_world):
+    """The analytic outline has TinyRenderer's centroid (< 0.15 px) and area (< 1 %)."""
+    world = tiny_world
+    T = world.camera_pose()
+    for x in target_points(world.camera, T):
+        mask = red_mask(world.renderer.render([(T, x)]))
+        (r0, _, c0, _), alpha = sphere_coverage(world.camera, T, x, world.config.target_radius)
+        fast = centroid(alpha, r0, c0)
+        assert np.linalg.norm(fast - centroid(mask.astype(float))) < 0.15
+        assert alpha.sum() == pytest.approx(mask.sum(), rel=0.01)
+        y, _ = world.camera.project(T, x)
+        assert np.linalg.norm(fast - y) < 0.5
+
+
+def test_background_is_textured_and_has_no_target_colour():
+    with World() as world:
+        background = world.renderer.background
+        assert background.reshape(-1, 3).std(axis=0).min() > 10  # not a flat colour
+        assert len(np.unique(background.reshape(-1, 3), axis=0)) > 5
+        assert not red_mask(background).any()
+        image = world.render()
+        y, _ = world.camera.project(world.camera_pose(), world.target())
+        u, v = np.rint(y).astype(int)
+        assert tuple(image[v, u]) == (220, 30, 30)
+        assert red_mask(image).sum() > 1000
+
+
+def pinocchio_step_response(
+    model: RobotModel, q0: np.ndarray, tau: np.ndarray, duration: float, h: float, rk4: bool
+) -> np.ndarray:
+    """q (N, n) every 1 ms of H q̈ + C q̇ + g + b q̇ = τ; RK4 or semi-implicit Euler with step h."""
+    x = np.concatenate([q0, np.zeros_like(q0)])
+    n = len(q0)
+
+    def f(x):
+        return np.concatenate([x[n:], model.forward_dynamics(x[:n], x[n:], tau)])
+
+    out, per_ms = [], round(1e-3 / h)
+    for k in range(round(duration / h)):
+        if rk4:
+            k1 = f(x)
+            k2 = f(x + h / 2 * k1)
+            k3 = f(x + h / 2 * k2)
+            k4 = f(x + h * k3)
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        else:
+            x[n:] += h * f(x)[n:]
+            x[:n] += h * x[n:]
+        if k % per_ms == per_ms - 1:
+            out.append(x[:n].copy())
+    return np.array(out)
+
+
+def test_torque_step_response_matches_pinocchio():
+    """A torque step over 0.5 s: Bullet with armature and friction vs pinocchio ABA.
+
+    Same integrator (semi-implicit Euler, 1 ms): equal to 1e-9 rad (the armature emulation is
+    exact). Against RK4 at 0.1 ms (the continuous dynamics): within 2e-3 rad (Euler's error).
+    """
+    q0 = np.array([0.05, 0.2, -0.3])
+    tau = np.array([0.03, -0.42, -0.1])  # joint 2 lifts against gravity (g2 = -0.37 N m)
+    with World(WorldConfig(q0=tuple(q0))) as world:
+        model = RobotModel.from_urdf(world.config.urdf, world.config.camera_frame)
+        assert np.allclose(model.model.armature, 0.01) and np.allclose(model.friction, 0.02)
+        qs = []
+        for _ in range(500):
+            world.step(tau, 0.001)
+            qs.append(world.state()[0])
+        qs = np.array(qs)
+    euler = pinocchio_step_response(model, q0, tau, 0.5, 1e-3, rk4=False)
+    exact = pinocchio_step_response(model, q0, tau, 0.5, 1e-4, rk4=True)
+    assert np.abs(qs[-1] - q0).min() > 0.05  # every joint moved
+    assert np.abs(qs - euler).max() < 1e-9
+    assert np.abs(qs - exact).max() < 2e-3
+    model.model.armature[:] = 0.0  # the test would notice a missing armature
+    assert np.abs(qs - pinocchio_step_response(model, q0, tau, 0.5, 1e-3, False)).max() > 0.05
+
+
+def test_torques_are_clipped_to_effort_limits():
+    with World() as world:
+        applied = world.step(np.array([5.0, -5.0, 0.5]), 0.01)
+        assert applied.tolist() == [1.0, -2.0, 0.5]
+        assert world.state()[2].tolist() == [1.0, -2.0, 0.5]
+        assert world.t == pytest.approx(0.01)
+        with pytest.raises(ValueError):
+            world.step(np.array([0.0, np.nan, 0.0]), 0.01)
+        with pytest.raises(ValueError):
+            world.step(np.zeros(2), 0.01)
+
+
+def run_closed_loop(config: WorldConfig, periods: int = 60) -> tuple[np.ndarray, list]:
+    """PD control on the joints plus a term from the image, so rendering feeds back too."""
+    with World(config) as world:
+        qs, images = [], []
+        for _ in range(periods):
+            q, dq, _ = world.state()
+            image = world.capture()
+            images.append(image)
+            brightness = 0.0 if image is None else image.mean() / 255.0
+            tau = -2.0 * (q - [0.1, -0.1, 0.2]) - 0.1 * dq + 0.01 * brightness
+            world.step(tau + world.model.gravity(q), 0.01)
+            qs.append(world.state()[0])
+        return np.array(qs), images
+
+
+def test_two_runs_with_the_same_seed_are_identical():
+    config = WorldConfig(
+        trajectory=TrajectorySpec(kind="random", seed=3),
+        image=ImageOptions(noise_sigma=4.0, drop_probability=0.2, motion_blur=True, seed=7),
+    )
+    qs1, images1 = run_closed_loop(config)
+    qs2, images2 = run_closed_loop(config)
+    assert np.array_equal(qs1, qs2)
+    assert np.abs(qs1[-1] - qs1[0]).max() > 0.05  # the arm moved
+    assert [i is None for i in images1] == [i is None for i in images2]
+    assert all(a is None or np.array_equal(a, b) for a, b in zip(images1, images2, strict=True))
+    other = replace(config, image=replace(config.image, seed=8))
+    _, images3 = run_closed_loop(other, periods=20)
+    assert [i is None for i in images1[:20]] != [i is None for i in images3]
+
+
+def test_latency_delivers_the_frame_of_n_periods_ago():
+    spec = TrajectorySpec(kind="circle", frequency=2.0)
+    with (
+        World(WorldConfig(trajectory=spec)) as ideal,
+        World(WorldConfig(trajectory=spec, image=ImageOptions(latency_frames=3))) as late,
+    ):
+        rendered, delivered = [], []
+        for _ in range(10):
+            rendered.append(ideal.capture())
+            delivered.append(late.capture())
+            for w in (ideal, late):  # gravity compensation: the target stays in view
+                w.step(w.model.gravity(w.state()[0]), 0.01)
+    assert delivered[:3] == [None] * 3
+    for k in range(3, 10):
+        assert np.array_equal(delivered[k], rendered[k - 3])
+    assert not np.array_equal(rendered[9], rendered[6])  # the target moved
+
+
+def test_dropped_frames_and_noise_statistics():
+    options = ImageOptions(noise_sigma=5.0, drop_probability=0.3, seed=1)
+    with World(WorldConfig(image=options)) as world:
+        clean = world.render().astype(float)
+        frames = [world.capture() for _ in range(200)]
+    delivered = [f for f in frames if f is not None]
+    assert 0.2 < 1 - len(delivered) / len(frames) < 0.4
+    diff = delivered[0].astype(float) - clean
+    inner = (clean > 20) & (clean < 235)  # away from the clipping at 0 and 255
+    assert diff[inner].std() == pytest.approx(5.0, rel=0.1)
+    assert not np.array_equal(delivered[0], delivered[1])
+
+
+def test_motion_blur_averages_the_views_across_the_exposure():
+    """Blur draws the mean coverage of 5 views over the exposure: a smear along the motion."""
+    spec = TrajectorySpec(kind="circle", amplitude=0.04, frequency=1.0)  # 0.25 m/s
+    blur = ImageOptions(motion_blur=True, exposure=0.008)
+    with World(WorldConfig(trajectory=spec, image=blur)) as world:
+        world.step(np.zeros(3), 0.02)
+        views = world.views()
+        times = [world.t - 0.002 * k for k in (4, 3, 2, 1, 0)]  # whole physics steps
+        assert [x.tolist() for _, x in views] == [world.target(t).tolist() for t in times]
+        black = np.zeros((world.camera.height, world.camera.width, 3), dtype=np.uint8)
+        renderer = DiscRenderer(world.camera, black, world.config.target_radius, (255, 0, 0))
+        blurred = renderer.render(views)[:, :, 0] / 255.0
+        sharp = renderer.render(views[-1:])[:, :, 0] / 255.0
+        ys = np.array([world.camera.project(T, x)[0] for T, x in views])
+    smear = np.linalg.norm(ys[-1] - ys[0])
+    assert smear > 8.0  # px: the exposure matters
+    assert np.linalg.norm(centroid(blurred) - ys.mean(axis=0)) < 0.5
+    assert np.linalg.norm(centroid(sharp) - ys[-1]) < 0.5
+    assert blurred.sum() == pytest.approx(sharp.sum(), rel=0.02)  # same area, spread out
+    partial = lambda a: ((a > 0.05) & (a < 0.95)).sum()  # noqa: E731
+    assert partial(blurred) > 5 * partial(sharp)
+
+
+def test_target_follows_the_shared_trajectory():
+    spec = TrajectorySpec(kind="figure8", amplitude=0.05, frequency=0.5)
+    with World(WorldConfig(trajectory=spec)) as world:
+        world.step(np.zeros(3), 0.37)
+        assert np.allclose(world.target(), make_trajectory(spec).position(0.37))
+        assert world.base_frame == "base_link"
+
+
+def test_bad_configuration_is_refused():
+    with pytest.raises(ValueError, match="renderer"):
+        World(WorldConfig(renderer="opengl"))
+    with pytest.raises(ValueError, match="joint angles"):
+        World(WorldConfig(q0=(0.0, 0.0)))
