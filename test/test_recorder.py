@@ -20,10 +20,17 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosbags.highlevel import AnyReader
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2.errors import ReaderError
 from rosbags.typesys import Stores, get_typestore
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+
+from vtrack_ros.analysis.bag import BagError, load
+from vtrack_ros.analysis.recover import main as recover_main
+from vtrack_ros.analysis.recover import recover
+from vtrack_ros.nodes.recorder_node import flush
 
 pytestmark = pytest.mark.ros
 
@@ -221,3 +228,64 @@ def test_log_times_are_sim_time(processes, node: Node, tmp_path: Path) -> None:
     with AnyReader([bag]) as reader:
         times = [t for _, t, _ in reader.messages()]
     assert times == [1000 * 10**9] * N
+
+
+@pytest.mark.timeout(60)
+def test_sigkill_loses_only_what_was_not_flushed(processes, node: Node, tmp_path: Path) -> None:
+    bag = tmp_path / "bag"
+    rec = processes.node(
+        "recorder", "-p", f"output:={bag}", "-p", "topics:=[/t/point]", "-p", "flush_period:=0.2"
+    )
+    pub = node.create_publisher(PointStamped, "/t/point", 10)
+    _wait(lambda: pub.get_subscription_count() > 0, what="the recorder's subscription")
+    for i in range(N):
+        pub.publish(_message(PointStamped, i))
+    assert pub.wait_for_all_acked(Duration(seconds=10))
+
+    def flushed() -> bool:  # what a SIGKILL now would leave
+        try:
+            _, counts = recover(bag, tmp_path / f"probe{time.monotonic_ns()}")
+        except ReaderError:  # not even the MCAP header written yet
+            return False
+        return counts.get("/t/point", 0) == N
+
+    _wait(flushed, what="all messages flushed")
+    assert processes.stop(rec, signal.SIGKILL) == -signal.SIGKILL
+    assert not (bag / "metadata.yaml").exists()
+    with pytest.raises(BagError, match="recover"):
+        load(bag)
+    assert recover_main([str(bag)]) == 0
+    rec_bag = tmp_path / "bag_recovered"
+    with AnyReader([rec_bag]) as reader:
+        (conn,) = reader.connections
+        xs = [reader.deserialize(raw, conn.msgtype).point.x for _, _, raw in reader.messages()]
+        assert conn.digest == get_typestore(Stores.ROS2_JAZZY).hash_rihs01(conn.msgtype)
+    np.testing.assert_array_equal(xs, np.arange(N))
+
+
+def test_recover_keeps_every_flushed_chunk(tmp_path: Path) -> None:
+    store = get_typestore(Stores.ROS2_JAZZY)
+    msgtype = "std_msgs/msg/Float64MultiArray"
+    layout = store.types["std_msgs/msg/MultiArrayLayout"](dim=[], data_offset=0)
+    bag = tmp_path / "bag"
+    writer = Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP)
+    writer.open()
+    conn = writer.add_connection("/x", msgtype, typestore=store)
+    mcap = bag / "bag.mcap"
+    sizes = []  # file size after each flush
+    for i in range(100):
+        msg = store.types[msgtype](layout=layout, data=np.array([float(i)]))
+        writer.write(conn, i, store.serialize_cdr(msg, msgtype))
+        if i % 10 == 9:
+            flush(writer)
+            sizes.append(mcap.stat().st_size)
+    cut = tmp_path / "cut.mcap"  # as if killed while writing the last chunk
+    cut.write_bytes(mcap.read_bytes()[: (sizes[-2] + sizes[-1]) // 2])
+    _, counts = recover(cut, tmp_path / "cut_bag")
+    assert counts == {"/x": 90}
+    writer.close()  # a finalised bag recovers whole
+    _, counts = recover(bag)
+    assert counts == {"/x": 100}
+    with AnyReader([tmp_path / "bag_recovered"]) as reader:
+        values = [reader.deserialize(raw, msgtype).data[0] for _, _, raw in reader.messages()]
+    assert values == list(range(100))

@@ -222,6 +222,11 @@ def load(path: str | Path, remap: Mapping[str, str] | None = None) -> Recording:
     path = Path(path)
     if path.is_file():
         path = path.parent
+    if path.is_dir() and not (path / "metadata.yaml").exists() and any(path.glob("*.mcap")):
+        raise BagError(
+            f"{path} has no metadata.yaml (was the recorder killed?); "
+            f"make it readable with: python -m vtrack_ros.analysis.recover {path}"
+        )
     remap = remap or {}
     signals = {n: replace(s, topic=remap.get(n, s.topic)) for n, s in SIGNALS.items()}
     try:
