@@ -209,6 +209,17 @@ class TrackingController:
             tau, dy, s_y, s_q, qd_r, z, self.x_hat.copy(), xi, self.phi_hat.copy(), saturated
         )
 
+    def image_jacobian(self, q: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Ĵ = D̂ / ẑ (2, n): image velocity per joint rate for the estimated point.
+
+        Initialises x̂ on the ray through y if it is not set yet.
+        """
+        T_e, J = self.robot.kinematics(np.asarray(q, dtype=float))
+        if self.x_hat is None:
+            self.x_hat = initial_x_hat(self.camera, T_e, y, self.gains.nominal_depth)
+        D = jac.D_matrix(self.camera, T_e, J, y, self.x_hat)
+        return D / jac.depth(self.camera, T_e, self.x_hat)
+
     def hold(self, q: np.ndarray, qd: np.ndarray, damping: float) -> np.ndarray:
         """Safe-hold torque (n,): gravity compensation with the current φ̂ minus damping·q̇."""
         tau = self.robot.gravity_regressor(np.asarray(q, dtype=float)) @ self.phi_hat

@@ -11,12 +11,13 @@ acceleration but amplifies noise more (about 3× for 5+ samples).
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Callable
 
 import numpy as np
 
 
 class RateEstimator:
-    """Windowed least-squares polynomial differentiator for a 2-D feature y(t)."""
+    """Windowed least-squares polynomial differentiator of a vector signal y(t) (k,)."""
 
     def __init__(self, window: float = 0.05, degree: int = 2, max_samples: int = 64) -> None:
         if window <= 0 or degree not in (1, 2):
@@ -31,7 +32,7 @@ class RateEstimator:
         self.samples.clear()
 
     def add(self, t: float, y: np.ndarray) -> None:
-        """Add a sample y (2,) at time t [s]; a sample not newer than the last is ignored."""
+        """Add a sample y (k,) at time t [s]; a sample not newer than the last is ignored."""
         if self.samples and t <= self.samples[-1][0]:
             return
         self.samples.append((float(t), np.asarray(y, dtype=float).copy()))
@@ -43,7 +44,7 @@ class RateEstimator:
         return self.samples[-1] if self.samples else None
 
     def estimate(self, t: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(y, ẏ, ÿ) (2,) each at time t (default: the newest sample's time).
+        """(y, ẏ, ÿ) (k,) each at time t (default: the newest sample's time).
 
         With one sample the rates are zero; with two, the line through them.
         """
@@ -53,10 +54,137 @@ class RateEstimator:
         ys = np.array([s[1] for s in self.samples])
         t = ts[-1] if t is None else float(t)
         if len(ts) == 1:
-            return ys[-1].copy(), np.zeros(2), np.zeros(2)
+            return ys[-1].copy(), np.zeros_like(ys[-1]), np.zeros_like(ys[-1])
         deg = min(self.degree, len(ts) - 1)
         tau = ts - t
         A = np.vander(tau, deg + 1, increasing=True)  # columns 1, τ, τ²
-        coef, *_ = np.linalg.lstsq(A, ys, rcond=None)  # (deg+1, 2)
-        ydd = 2.0 * coef[2] if deg == 2 else np.zeros(2)
+        coef, *_ = np.linalg.lstsq(A, ys, rcond=None)  # (deg+1, k)
+        ydd = 2.0 * coef[2] if deg == 2 else np.zeros_like(coef[0])
         return coef[0], coef[1], ydd
+
+
+class EgoMotionRateEstimator:
+    """ẏ as the image velocity the camera's own motion causes plus the object's part.
+
+    ẏ = Ĵ q̇ + w, with Ĵ = D̂ / ẑ the image Jacobian of the estimated point (known
+    without delay from the measured joint rates) and w the image velocity caused by the
+    object's motion, estimated from the feature samples with the ego-motion removed:
+    r(t_i) = y_i − E(t_i), E(t) = ∫ Ĵ q̇ dt, and w = ṙ by the windowed fit of
+    :class:`RateEstimator` (its delay applies to w only, which changes as slowly as the
+    object moves). A query later than the newest sample extrapolates y with E and w, which
+    compensates image latency with the camera motion that happened since.
+    ``estimate`` returns ÿ without its Ĵ q̈ part (that part cancels in D̂ q̈ − ẑ ÿ of (19),
+    so the controller needs no joint acceleration: pass q̈ = 0 with it).
+    """
+
+    def __init__(self, window: float = 0.05, degree: int = 1, history: float = 1.0) -> None:
+        self.object_rates = RateEstimator(window, degree)
+        self.history = history
+        self.pending: list[tuple[float, np.ndarray]] = []
+        self.ego: deque[tuple[float, np.ndarray, np.ndarray]] = deque()  # t, Ĵ q̇, E(t)
+        self.y_latest: tuple[float, np.ndarray] | None = None
+
+    def reset(self) -> None:
+        self.object_rates.reset()
+        self.pending.clear()
+        self.ego.clear()
+        self.y_latest = None
+
+    def add(self, t: float, y: np.ndarray) -> None:
+        """Add a feature sample y (2,) taken at time t [s] (older than the last: ignored)."""
+        if self.y_latest is not None and t <= self.y_latest[0]:
+            return
+        self.y_latest = (float(t), np.asarray(y, dtype=float).copy())
+        self.pending.append(self.y_latest)
+
+    @property
+    def latest(self) -> tuple[float, np.ndarray] | None:
+        return self.y_latest
+
+    def _integral(self, t: float) -> np.ndarray:
+        """E(t), interpolated in the ego-motion history (held flat before it starts)."""
+        ts = [e[0] for e in self.ego]
+        i = int(np.searchsorted(ts, t))
+        if i == 0:
+            return self.ego[0][2].copy()
+        t0, v0, e0 = self.ego[i - 1]
+        if i == len(ts):
+            return e0 + v0 * (t - t0)
+        t1, v1, _ = self.ego[i]
+        a = (t - t0) / (t1 - t0)
+        v = v0 + a * (v1 - v0)
+        return e0 + 0.5 * (v0 + v) * (t - t0)
+
+    def estimate(
+        self, t: float, ego_velocity: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(y, ẏ, ÿ − Ĵ q̈) (2,) at time t, given the current ego-motion velocity Ĵ q̇ (2,)."""
+        if self.y_latest is None:
+            raise ValueError("rate estimator has no samples")
+        v = np.asarray(ego_velocity, dtype=float)
+        if not self.ego:
+            self.ego.append((t, v, np.zeros(2)))
+        elif t > self.ego[-1][0]:
+            t0, v0, e0 = self.ego[-1]
+            self.ego.append((t, v, e0 + 0.5 * (v0 + v) * (t - t0)))
+        while len(self.ego) > 2 and self.ego[1][0] < t - self.history:
+            self.ego.popleft()
+        for ts, ys in self.pending:
+            self.object_rates.add(ts, ys - self._integral(ts))
+        self.pending.clear()
+        t_s, y_s = self.y_latest
+        _, w, w_dot = self.object_rates.estimate(t_s)
+        y = y_s + self._integral(t) - self._integral(t_s) + w * (t - t_s)
+        return y, v + w, w_dot
+
+
+RATE_ESTIMATORS = ("ego_motion", "polyfit")
+
+
+class FeatureRates:
+    """What a control step needs of the measurements: y, ẏ, ÿ (2,) and q̈ (n,) at time t.
+
+    ``kind`` ``ego_motion`` (default) uses :class:`EgoMotionRateEstimator` and needs no q̈;
+    ``polyfit`` differentiates the feature samples alone (:class:`RateEstimator`) and q̈
+    from the joint rates by a line fit over the same window.
+    """
+
+    def __init__(self, kind: str = "ego_motion", window: float = 0.1, degree: int = 2) -> None:
+        if kind not in RATE_ESTIMATORS:
+            raise ValueError(f"rate estimator {kind!r}: use one of {', '.join(RATE_ESTIMATORS)}")
+        self.kind = kind
+        self.features: RateEstimator | EgoMotionRateEstimator = (
+            EgoMotionRateEstimator(window, degree)
+            if kind == "ego_motion"
+            else RateEstimator(window, degree)
+        )
+        self.joints = RateEstimator(window, 1)
+
+    def reset(self) -> None:
+        self.features.reset()
+        self.joints.reset()
+
+    def add_feature(self, t: float, y: np.ndarray) -> None:
+        self.features.add(t, y)
+
+    @property
+    def latest(self) -> tuple[float, np.ndarray] | None:
+        """(stamp, y) of the newest feature sample."""
+        return self.features.latest
+
+    def at(
+        self,
+        t: float,
+        qd: np.ndarray,
+        image_jacobian: Callable[[np.ndarray], np.ndarray],
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(y, ẏ, ÿ, q̈) at time t; ``image_jacobian(y)`` gives Ĵ (2, n) at the newest y."""
+        latest = self.latest
+        if latest is None:
+            raise ValueError("no feature sample yet")
+        if isinstance(self.features, EgoMotionRateEstimator):
+            y, yd, ydd = self.features.estimate(t, image_jacobian(latest[1]) @ qd)
+            return y, yd, ydd, np.zeros_like(qd)
+        self.joints.add(t, qd)
+        y, yd, ydd = self.features.estimate(t)
+        return y, yd, ydd, self.joints.estimate(t)[1]

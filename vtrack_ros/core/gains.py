@@ -24,14 +24,14 @@ class Gains:
     inertias, three orders of magnitude apart, adapt at comparable relative rates).
     """
 
-    lam: float | tuple[float, ...] = 5.0
-    K1: float | tuple[float, ...] = 0.05
-    K2: float | tuple[float, ...] = 2.0e-8
+    lam: float | tuple[float, ...] = 20.0
+    K1: float | tuple[float, ...] = 1.0
+    K2: float | tuple[float, ...] = 5.0e-8
     K3: float | tuple[float, ...] = 0.0
     boundary: float = 0.05  # rad/s: boundary layer of sgn(s_q); 0 = the paper's sgn
     K4: float | tuple[float, ...] = 5.0
-    adapt_gain: float = 20.0
-    accel_weight: float = 0.0  # weight of the q̈_r part that needs estimated q̈, ÿ (19)-(20)
+    adapt_gain: float = 500.0
+    accel_weight: float = 1.0  # weight of the q̈_r part that needs estimated q̈, ÿ (19)-(20)
     pinv_damping: float = 1.0  # μ of the damped pseudo-inverse of D̂ [px m/rad]
     phi_bound: float = 10.0  # projection: |φ̂_i − φ̂(0)_i| ≤ phi_bound · scale_i; 0 = off
     ibvs_kv: float = 30.0  # kinematic IBVS baseline: joint velocity loop gain [1/s]

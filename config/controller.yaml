@@ -1,0 +1,24 @@
+# Tuned default of the controller node for the simulated 3-DOF arm (config/arm3dof.urdf),
+# with the bridge's camera (the paper's intrinsics, 640x400, 100 fps) and 100 Hz control.
+# `vtrack simulate` reads the same file, so the ROS-free runs use exactly these gains.
+# Units: lam [1/s]; K1 [N m s/rad]; K2 on D̂ᵀ ẑ s_y; K3 [N m]; K4 [1/s]; see README.
+controller:
+  ros__parameters:
+    controller_type: paper
+    rate_hz: 100.0
+    joints: [joint1, joint2, joint3]
+    camera_frame: camera_optical_frame
+    lam: 20.0
+    K1: 1.0
+    K2: 5.0e-8
+    K3: 0.0
+    boundary: 0.05
+    K4: 5.0
+    adapt_gain: 500.0
+    accel_weight: 1.0
+    pinv_damping: 1.0
+    phi_bound: 10.0
+    nominal_depth: 0.45
+    rate_estimator: ego_motion
+    rate_window: 0.1
+    rate_degree: 2

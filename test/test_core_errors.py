@@ -1,0 +1,88 @@
+"""Bad models and bad gains raise errors that name the problem."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vtrack_ros.core.camera import Camera
+from vtrack_ros.core.controller import TrackingController
+from vtrack_ros.core.gains import ControllerOptions, GainError, Gains
+from vtrack_ros.core.robot import ModelError, RobotModel
+from vtrack_ros.paths import config_path
+
+URDF = config_path("arm3dof.urdf")
+
+
+def robot() -> RobotModel:
+    return RobotModel.from_urdf(URDF, "camera_optical_frame")
+
+
+def test_malformed_urdf_is_refused():
+    with pytest.raises(ModelError, match="cannot parse URDF"):
+        RobotModel.from_urdf("<robot name='x'><link name='a'><joint></robot>", "a")
+
+
+def test_missing_urdf_file_is_named(tmp_path):
+    with pytest.raises(ModelError, match="not found"):
+        RobotModel.from_urdf(tmp_path / "nope.urdf", "tool0")
+
+
+def test_missing_frame_is_named():
+    with pytest.raises(ModelError, match="'camera_link_typo' is not in the URDF"):
+        RobotModel.from_urdf(URDF, "camera_link_typo")
+
+
+def test_unknown_joint_is_named():
+    with pytest.raises(ModelError, match="'joint9' is not in the URDF"):
+        RobotModel.from_urdf(URDF, "camera_optical_frame", joints=["joint1", "joint9"])
+
+
+@pytest.mark.parametrize(
+    ("gains", "message"),
+    [
+        (Gains(K1=(0.1, 0.2)), "K1: expected 1 or 3 values, got 2"),
+        (Gains(lam=(1.0, 2.0, 3.0)), "lam: expected 1 or 2 values, got 3"),
+        (Gains(lam=0.0), "lam: must be > 0"),
+        (Gains(K1=-0.1), "K1: must be > 0"),
+        (Gains(K2=-1e-8), "K2: must be ≥ 0"),
+        (Gains(K4=(1.0, 0.0)), "K4: must be > 0"),
+        (Gains(adapt_gain=float("nan")), "adapt_gain: must be finite"),
+        (Gains(accel_weight=2.0), "accel_weight: must be in"),
+    ],
+)
+def test_bad_gains_are_named(gains, message):
+    with pytest.raises(GainError, match=message):
+        TrackingController(robot(), Camera.paper(), gains)
+
+
+def test_unknown_controller_type_is_named():
+    with pytest.raises(GainError, match="controller_type 'pid'"):
+        ControllerOptions("pid")
+
+
+def test_wrong_length_phi0_is_named():
+    with pytest.raises(ValueError, match="phi0: expected 36 values, got 3"):
+        TrackingController(robot(), Camera.paper(), Gains(), phi0=np.ones(3))
+
+
+def test_bad_intrinsics_and_hand_eye_are_refused():
+    with pytest.raises(ValueError, match="fx, fy > 0"):
+        Camera.from_intrinsics(0.0, 100.0, 10.0, 10.0)
+    with pytest.raises(ValueError, match="4x4 homogeneous"):
+        Camera.paper(np.eye(3))
+    bad = np.eye(4)
+    bad[0, 0] = 2.0
+    with pytest.raises(ValueError, match="not a rotation"):
+        Camera.paper(bad)
+
+
+def test_torque_stays_within_limits_and_finite():
+    r = robot()
+    ctrl = TrackingController(
+        r, Camera.paper(), Gains(K1=50.0), ControllerOptions(torque_limit=r.effort_limit)
+    )
+    res = ctrl.step(
+        np.zeros(3), np.array([5.0, -5.0, 5.0]), np.array([600.0, 10.0]), np.zeros(2), 0.01
+    )
+    assert np.all(np.abs(res.tau) <= r.effort_limit) and res.saturated

@@ -1,0 +1,185 @@
+"""Every identity of equations.md on random inputs with fixed seeds."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vtrack_ros.core import jacobians as jac
+from vtrack_ros.core.camera import Camera
+from vtrack_ros.core.controller import TrackingController
+from vtrack_ros.core.gains import Gains
+from vtrack_ros.core.robot import RobotModel
+from vtrack_ros.paths import config_path
+
+UR5 = (
+    Path(np.__file__).resolve().parents[1]
+    / "cmeel.prefix/share/example-robot-data/robots/ur_description/urdf/ur5_robot.urdf"
+)
+CASES = 20
+
+
+def arm3() -> tuple[RobotModel, Camera]:
+    return RobotModel.from_urdf(config_path("arm3dof.urdf"), "camera_optical_frame"), Camera.paper()
+
+
+def ur5() -> tuple[RobotModel, Camera]:
+    """UR5 with the camera on tool0, looking along tool0's z (already an optical-style frame)."""
+    T_ec = np.eye(4)
+    T_ec[:3, 3] = [0.0, 0.03, 0.02]
+    return RobotModel.from_urdf(UR5, "tool0"), Camera.paper(T_ec)
+
+
+ROBOTS = [pytest.param(arm3, id="arm3dof"), pytest.param(ur5, id="ur5")]
+
+
+def sample(robot: RobotModel, camera: Camera, rng: np.random.Generator):
+    """Random q, q̇, ẏ and a point x in front of the camera, with its image y."""
+    q = rng.uniform(-1.0, 1.0, robot.n)
+    qd = rng.normal(0.0, 1.0, robot.n)
+    T_e, J = robot.kinematics(q)
+    p_c = np.array([rng.uniform(-0.05, 0.05), rng.uniform(-0.05, 0.05), rng.uniform(0.3, 0.8)])
+    x = (T_e @ camera.T_ec @ np.append(p_c, 1.0))[:3]
+    y, _ = camera.project(T_e, x)
+    yd = rng.normal(0.0, 50.0, 2)
+    return q, qd, T_e, J, x, y, yd
+
+
+@pytest.mark.parametrize("make", ROBOTS)
+def test_B_annihilates_the_true_point(make):
+    robot, camera = make()
+    rng = np.random.default_rng(1)
+    for _ in range(CASES):
+        _, _, T_e, _, x, y, _ = sample(robot, camera, rng)
+        B = jac.B_matrix(camera, T_e, y)
+        assert np.abs(B @ jac.homogeneous(x)).max() < 1e-9 * np.abs(B).max()
+
+
+@pytest.mark.parametrize("make", ROBOTS)
+def test_property_2_holds_for_any_rho(make):
+    """z(q, ρ) ẏ − D(q, y, ρ) q̇ = −Ḃ(q, y) ρ for arbitrary ρ, y, ẏ."""
+    robot, camera = make()
+    rng = np.random.default_rng(2)
+    for _ in range(CASES):
+        q, qd, T_e, J, _, y, yd = sample(robot, camera, rng)
+        rho = rng.normal(0.0, 1.0, 3)
+        lhs = jac.depth(camera, T_e, rho) * yd - jac.D_matrix(camera, T_e, J, y, rho) @ qd
+        rhs = -jac.B_dot(camera, T_e, J, y, qd, yd) @ jac.homogeneous(rho)
+        np.testing.assert_allclose(lhs, rhs, rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("make", ROBOTS)
+def test_D_matches_finite_differences(make):
+    robot, camera = make()
+    rng = np.random.default_rng(3)
+    h = 1e-6
+    for _ in range(CASES):
+        q, _, T_e, J, x, y, _ = sample(robot, camera, rng)
+        A = jac.image_row_matrix(camera, y)
+        fd = np.zeros((2, robot.n))
+        for i in range(robot.n):
+            e = np.zeros(robot.n)
+            e[i] = h
+            Tp, Tm = robot.kinematics(q + e)[0], robot.kinematics(q - e)[0]
+            fd[:, i] = A @ (jac.inverse_pose(Tp) - jac.inverse_pose(Tm)) @ np.append(x, 1) / (2 * h)
+        D = jac.D_matrix(camera, T_e, J, y, x)
+        np.testing.assert_allclose(D, fd, atol=1e-6 * np.abs(D).max())
+
+
+@pytest.mark.parametrize("make", ROBOTS)
+def test_B_dot_matches_finite_differences(make):
+    robot, camera = make()
+    rng = np.random.default_rng(4)
+    h = 1e-6
+    for _ in range(CASES):
+        q, qd, T_e, J, _, y, yd = sample(robot, camera, rng)
+        Bp = jac.B_matrix(camera, robot.kinematics(q + h * qd)[0], y + h * yd)
+        Bm = jac.B_matrix(camera, robot.kinematics(q - h * qd)[0], y - h * yd)
+        Bd = jac.B_dot(camera, T_e, J, y, qd, yd)
+        np.testing.assert_allclose(Bd, (Bp - Bm) / (2 * h), atol=1e-6 * np.abs(Bd).max())
+
+
+@pytest.mark.parametrize("make", ROBOTS)
+def test_D_has_rank_2_away_from_singularities(make):
+    robot, camera = make()
+    rng = np.random.default_rng(5)
+    for _ in range(CASES):
+        _, _, T_e, J, x, y, _ = sample(robot, camera, rng)
+        s = np.linalg.svd(jac.D_matrix(camera, T_e, J, y, x), compute_uv=False)
+        assert s[1] > 1e-3 * s[0]
+
+
+@pytest.mark.parametrize("make", ROBOTS)
+def test_D_hat_s_q_equals_z_hat_s_y_for_any_x_hat(make):
+    """(36): D̂ s_q = ẑ s_y, whatever x̂ is (here: off the ray), up to the pinv damping."""
+    robot, camera = make()
+    ctrl = TrackingController(robot, camera, Gains(pinv_damping=1e-9))
+    rng = np.random.default_rng(6)
+    for _ in range(CASES):
+        _, qd, T_e, J, x, y, yd = sample(robot, camera, rng)
+        x_hat = x + rng.normal(0.0, 0.05, 3)
+        qd_r, D, z = ctrl.nominal_velocity(T_e, J, y, qd, yd, x_hat)
+        s_y = yd + ctrl.lam * (y - ctrl.y_d)
+        np.testing.assert_allclose(D @ (qd - qd_r), z * s_y, rtol=1e-6, atol=1e-6)
+
+
+@pytest.mark.parametrize("make", ROBOTS)
+def test_observer_gives_xi_dot_equal_minus_K4_xi(make):
+    """Under x̂̇ of (30), ξ = B [x̂; 1] obeys ξ̇ = −K4 ξ (time derivative along q̇, ẏ, x̂̇)."""
+    robot, camera = make()
+    ctrl = TrackingController(robot, camera, Gains(K4=(3.0, 7.0)))
+    rng = np.random.default_rng(7)
+    h = 1e-6
+    for _ in range(CASES):
+        q, qd, T_e, J, x, y, yd = sample(robot, camera, rng)
+        ctrl.reset(x + rng.normal(0.0, 0.05, 3))
+        x_hat_dot, xi = ctrl.observer_rate(T_e, J, y, qd, yd)
+
+        def xi_at(t: float) -> np.ndarray:
+            T = robot.kinematics(q + t * qd)[0]
+            return jac.B_matrix(camera, T, y + t * yd) @ np.append(ctrl.x_hat + t * x_hat_dot, 1)
+
+        xi_dot = (xi_at(h) - xi_at(-h)) / (2 * h)
+        np.testing.assert_allclose(xi_dot, -ctrl.K4 * xi, atol=1e-5 * (1 + np.abs(xi).max()))
+
+
+@pytest.mark.parametrize("make", ROBOTS)
+def test_regressor_matches_pinocchio_dynamics(make):
+    """F(q, q̇, q̇_r, q̈_r) φ = H q̈_r + C(q, q̇) q̇_r + g + b q̇_r, with H from crba."""
+    robot, _ = make()
+    rng = np.random.default_rng(8)
+    phi = robot.phi
+    for _ in range(CASES):
+        q, qd, qd_r, qdd_r = (rng.normal(0.0, 1.0, robot.n) for _ in range(4))
+        ref = (
+            robot.mass_matrix(q) @ qdd_r
+            + robot.coriolis(q, qd) @ qd_r
+            + robot.gravity(q)
+            + robot.friction * qd_r
+        )
+        np.testing.assert_allclose(robot.regressor(q, qd, qd_r, qdd_r) @ phi, ref, atol=1e-10)
+        np.testing.assert_allclose(robot.gravity_regressor(q) @ phi, robot.gravity(q), atol=1e-12)
+
+
+def test_christoffel_coriolis_makes_H_dot_minus_2C_skew():
+    """The C that the regressor reproduces is the one with Ḣ − 2C skew-symmetric (Property 1)."""
+    robot, _ = arm3()
+    rng = np.random.default_rng(9)
+    h = 1e-6
+    for _ in range(CASES):
+        q, qd = rng.normal(0.0, 1.0, 3), rng.normal(0.0, 1.0, 3)
+        H_dot = (robot.mass_matrix(q + h * qd) - robot.mass_matrix(q - h * qd)) / (2 * h)
+        N = H_dot - 2 * robot.coriolis(q, qd)
+        np.testing.assert_allclose(N, -N.T, atol=1e-7)
+
+
+def test_arm_parameters_are_the_papers():
+    robot, _ = arm3()
+    phi = dict(zip(robot.phi_names, robot.phi, strict=True))
+    assert phi["joint2.m"] == pytest.approx(0.167)
+    assert phi["joint3.m"] == pytest.approx(0.1 + 0.02)  # link 3 plus the camera body
+    assert phi["joint1.Izz"] == pytest.approx(0.005)
+    np.testing.assert_allclose(robot.model.armature, 0.01)
+    np.testing.assert_allclose(robot.friction, 0.02)
