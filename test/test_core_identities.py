@@ -63,7 +63,7 @@ def test_property_2_holds_for_any_rho(make):
     robot, camera = make()
     rng = np.random.default_rng(2)
     for _ in range(CASES):
-        q, qd, T_e, J, _, y, yd = sample(robot, camera, rng)
+        _, qd, T_e, J, _, y, yd = sample(robot, camera, rng)
         rho = rng.normal(0.0, 1.0, 3)
         lhs = jac.depth(camera, T_e, rho) * yd - jac.D_matrix(camera, T_e, J, y, rho) @ qd
         rhs = -jac.B_dot(camera, T_e, J, y, qd, yd) @ jac.homogeneous(rho)
@@ -137,7 +137,7 @@ def test_observer_gives_xi_dot_equal_minus_K4_xi(make):
         ctrl.reset(x + rng.normal(0.0, 0.05, 3))
         x_hat_dot, xi = ctrl.observer_rate(T_e, J, y, qd, yd)
 
-        def xi_at(t: float) -> np.ndarray:
+        def xi_at(t: float, q=q, qd=qd, y=y, yd=yd, x_hat_dot=x_hat_dot) -> np.ndarray:
             T = robot.kinematics(q + t * qd)[0]
             return jac.B_matrix(camera, T, y + t * yd) @ np.append(ctrl.x_hat + t * x_hat_dot, 1)
 
