@@ -94,9 +94,16 @@ def refine(score: np.ndarray, blob: np.ndarray) -> tuple[float, float, float]:
         hi = float(score[blob > 0].max())
     weights[band] = np.clip((score[band] - lo) / np.maximum(hi - lo, 1e-6), 0.0, 1.0)
     area = float(weights.sum())
+    # a partly covered pixel's mass lies on the inner side of its centre: (1 - w) / 2 px
+    # along the inward normal (the weights' gradient), for a straight edge through the pixel
+    gx = cv2.Sobel(weights, cv2.CV_32F, 1, 0)[band]
+    gy = cv2.Sobel(weights, cv2.CV_32F, 0, 1)[band]
+    shift = 0.5 * (1.0 - weights[band]) / np.maximum(np.hypot(gx, gy), 1e-6)
     ys, xs = np.nonzero(weights)
     w = weights[ys, xs]
-    return float(w @ xs) / area, float(w @ ys) / area, area
+    mx = float(w @ xs) + float(weights[band] @ (shift * gx))
+    my = float(w @ ys) + float(weights[band] @ (shift * gy))
+    return mx / area, my / area, area
 
 
 def _segment(t: float) -> tuple[float, float]:
