@@ -90,9 +90,11 @@ def test_features_carry_the_image_stamps_and_bad_images_are_dropped(context) -> 
     try:
         assert spin_until(
             executor,
-            lambda: peer.pub.get_subscription_count() > 0
-            and vision.count_subscribers(topics.FEATURE) > 0
-            and vision.count_subscribers(topics.DEBUG_IMAGE) > 0,
+            lambda: (
+                peer.pub.get_subscription_count() > 0
+                and vision.count_subscribers(topics.FEATURE) > 0
+                and vision.count_subscribers(topics.DEBUG_IMAGE) > 0
+            ),
             10.0,
         )
         rng = np.random.default_rng(0)
@@ -163,6 +165,8 @@ def test_runtime_parameter_changes_are_checked(context) -> None:
         assert not bad.successful and "hsv_low" in bad.reason
         out_of_range = vision.set_parameters([Parameter("min_circularity", value=1.5)])[0]
         assert not out_of_range.successful and "min_circularity" in out_of_range.reason
+        fixed = vision.set_parameters([Parameter("queue_depth", value=5)])[0]
+        assert not fixed.successful and "read-only" in fixed.reason
         ok = vision.set_parameters([Parameter("method", value="bright")])[0]
         assert ok.successful
         img = synthetic.finish(

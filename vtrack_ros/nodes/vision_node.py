@@ -45,10 +45,23 @@ PARAMS = (
     Param("min_window", 24.0, "least window half size [px]", min=4.0),
     Param("max_misses", 5, "frames without target before the prediction is dropped", min=1),
     Param("undistort", False, "map the feature through camera_info's distortion (K, D -> P)"),
-    Param("image_reliability", "best_effort", "image QoS", choices=("best_effort", "reliable")),
-    Param("queue_depth", 2, "image subscription depth (keep last)", min=1, max=100),
+    Param(
+        "image_reliability",
+        "best_effort",
+        "image QoS; best_effort matches any publisher",
+        choices=("best_effort", "reliable"),
+        read_only=True,
+    ),
+    Param("queue_depth", 2, "image subscription depth", min=1, max=100, read_only=True),
     Param("publish_debug_image", False, "publish the image with the detection drawn"),
-    Param("diagnostics_period", 1.0, "period of /diagnostics [s]", min=0.0, exclusive_min=True),
+    Param(
+        "diagnostics_period",
+        1.0,
+        "period of /diagnostics [s]",
+        min=0.0,
+        exclusive_min=True,
+        read_only=True,
+    ),
 )
 
 
@@ -128,7 +141,7 @@ class VisionNode(Node):
             t = seconds(msg.header.stamp)
             window = self._predictor.window(t) if self._values["use_window"] else None
             found = self._detector.detect(pixels, msg.encoding, window)
-        except ImageError as exc:
+        except (ImageError, cv2.error) as exc:  # bad input is dropped, never a crash
             self._bad += 1
             self._total["bad"] += 1
             self.get_logger().warning(f"image dropped: {exc}", throttle_duration_sec=2.0)
