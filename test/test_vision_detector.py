@@ -271,3 +271,16 @@ def test_predictor_constant_velocity_and_reset() -> None:
     p.update(0.05, detection(1.0, 1.0))
     p.update(0.04, detection(2.0, 2.0))  # time went back (bag loop): start again
     assert p.window(0.05) == Window(2.0, 2.0, 15.0)
+
+
+def test_other_hue_ranges() -> None:
+    """A green target with its own HSV range: the chroma direction follows the range's hue."""
+    detector = Detector(DetectorConfig(hsv_low=(50, 120, 40), hsv_high=(70, 255, 255)))
+    assert blobs.hue_centre(50, 70) == pytest.approx(math.radians(120))
+    assert blobs.hue_centre(170, 10) == pytest.approx(0.0, abs=1e-12)
+    rng = np.random.default_rng(11)
+    image = synthetic.draw_disc(synthetic.texture(H, W, rng), 250.4, 130.7, 7.0, (40, 200, 30))
+    image = synthetic.draw_disc(image, 400.0, 300.0, 7.0, synthetic.RED)
+    found = detector.detect(synthetic.finish(image, 5.0, rng), "rgb8")
+    assert found is not None and found.candidates == 1
+    assert math.hypot(found.u - 250.4, found.v - 130.7) < 0.2
