@@ -107,6 +107,8 @@ class Param:
                 raise ValueError(f"got {value!r}")
             return value
         if self.per_axis is not None or isinstance(d, list | tuple):
+            if value is None and isinstance(d, list | tuple):
+                value = []  # rclpy gives an empty YAML / -p list as NOT_SET (None)
             if isinstance(value, list | tuple) or hasattr(value, "tolist"):
                 items = list(value)
                 if isinstance(d, list | tuple) and d and isinstance(d[0], str):
