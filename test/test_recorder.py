@@ -60,6 +60,37 @@ def node(ros_env: dict[str, str]) -> Iterator[Node]:
         rclpy.shutdown(context=context)
 
 
+def _ready(node: Node, pubs: dict, tick=None, timeout: float = 20.0) -> DiagnosticArray:
+    """Wait until the publishers and the recorder have matched each other on every topic.
+
+    Writer side: ``get_subscription_count``; reader side: the recorder's /diagnostics value
+    ``TOPIC publishers``. Both are needed for no message to be lost: a reliable volatile
+    reader that matches a writer after the writer matched it drops (and acknowledges) what was
+    sent in between. ``tick()`` runs on every spin (e.g. to publish /clock); returns the
+    recorder's last /diagnostics.
+    """
+    last: list[DiagnosticArray] = []
+    sub = node.create_subscription(DiagnosticArray, "/diagnostics", last.append, 10)
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+
+    def ready() -> bool:
+        if tick is not None:
+            tick()
+        executor.spin_once(timeout_sec=0.05)
+        if not last or not all(p.get_subscription_count() for p in pubs.values()):
+            return False
+        values = {kv.key: kv.value for st in last[-1].status for kv in st.values}
+        return all(int(values.get(f"{t} publishers", 0)) > 0 for t in pubs)
+
+    try:
+        _wait(ready, timeout, f"the recorder and the publishers of {list(pubs)} to match")
+    finally:
+        executor.remove_node(node)
+        node.destroy_subscription(sub)
+    return last[-1]
+
+
 def _wait(condition, timeout: float = 20.0, what: str = "") -> None:
     deadline = time.monotonic() + timeout
     while not condition():
@@ -100,19 +131,17 @@ def _record(processes, node: Node, bag: Path, sig: int) -> dict[str, int]:
         "-p", f"topics:=[{', '.join(wanted)}]",
         "-p", "poll_period:=0.1",
         "-p", "flush_period:=0.2",
+        "-p", "diagnostics_period:=0.1",
     )  # fmt: skip
     pubs = {t: node.create_publisher(cls, t, 10) for t, cls in TOPICS.items()}
     best = node.create_publisher(
         Vector3Stamped, BEST_EFFORT, QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
     )
     burst = node.create_publisher(Float64MultiArray, BURST, N_BURST)
-    every = [*pubs.values(), best, burst]
-    _wait(
-        lambda: all(p.get_subscription_count() for p in every), what="the recorder's subscriptions"
-    )
+    _ready(node, {**pubs, BEST_EFFORT: best, BURST: burst})
     _publish(pubs, N)
     late = node.create_publisher(Vector3Stamped, LATE, 10)
-    _wait(lambda: late.get_subscription_count() > 0, what=f"the recorder to find {LATE}")
+    _ready(node, {LATE: late})
     _publish({LATE: late}, N)
     for i in range(N):
         best.publish(_message(Vector3Stamped, i))
@@ -206,21 +235,14 @@ def test_log_times_are_sim_time(processes, node: Node, tmp_path: Path) -> None:
         "-p", "diagnostics_period:=0.1",
     )  # fmt: skip
     clock = node.create_publisher(Clock, "/clock", 10)
-    stamps: list[int] = []
-    node.create_subscription(
-        DiagnosticArray, "/diagnostics", lambda m: stamps.append(m.header.stamp.sec), 10
-    )
     pub = node.create_publisher(PointStamped, "/t/point", 10)
-    executor = SingleThreadedExecutor(context=node.context)
-    executor.add_node(node)
 
-    def recorder_at_sim_time() -> bool:  # its /diagnostics are stamped with its clock
+    def tick() -> None:
         clock.publish(Clock(clock=TimeMsg(sec=1000)))
-        executor.spin_once(timeout_sec=0.05)
-        return bool(stamps) and stamps[-1] == 1000
 
-    _wait(recorder_at_sim_time, what="the recorder's clock at 1000 s")
-    _wait(lambda: pub.get_subscription_count() > 0, what="the recorder's subscription")
+    _ready(node, {"/t/point": pub}, tick)
+    # its /diagnostics are stamped with its clock: wait for one at the sim time
+    _wait(lambda: _ready(node, {}, tick).header.stamp.sec == 1000, what="the sim clock")
     for i in range(N):
         pub.publish(_message(PointStamped, i))
     assert pub.wait_for_all_acked(Duration(seconds=10))
@@ -234,10 +256,14 @@ def test_log_times_are_sim_time(processes, node: Node, tmp_path: Path) -> None:
 def test_sigkill_loses_only_what_was_not_flushed(processes, node: Node, tmp_path: Path) -> None:
     bag = tmp_path / "bag"
     rec = processes.node(
-        "recorder", "-p", f"output:={bag}", "-p", "topics:=[/t/point]", "-p", "flush_period:=0.2"
-    )
+        "recorder",
+        "-p", f"output:={bag}",
+        "-p", "topics:=[/t/point]",
+        "-p", "flush_period:=0.2",
+        "-p", "diagnostics_period:=0.1",
+    )  # fmt: skip
     pub = node.create_publisher(PointStamped, "/t/point", 10)
-    _wait(lambda: pub.get_subscription_count() > 0, what="the recorder's subscription")
+    _ready(node, {"/t/point": pub})
     for i in range(N):
         pub.publish(_message(PointStamped, i))
     assert pub.wait_for_all_acked(Duration(seconds=10))

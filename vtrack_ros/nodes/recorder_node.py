@@ -9,6 +9,12 @@ so Jazzy's ``ros2 bag info`` / ``ros2 bag play`` can read it.
   reliable unless every publisher is best effort, with a deep queue (``queue_depth``).
 - Topics that appear later are found by polling the graph every ``poll_period`` s; a topic is
   subscribed once it has a publisher (whose type and QoS decide the subscription's).
+  Polling, flushing and diagnostics run on the steady clock, so they go on while a sim-time
+  clock stands still (a lockstep bridge waiting).
+- ``/diagnostics`` every ``diagnostics_period`` s: per topic the messages recorded (key
+  ``TOPIC``) and the publishers matched (``TOPIC publishers``); only once the recorder has
+  matched a publisher are its messages sure to arrive (a reliable volatile reader drops what
+  a writer sent before the reader matched it).
 - Log time of a message = the node's clock when it is taken. With ``use_sim_time`` the bag is
   in sim time; messages taken before the first ``/clock`` are stamped 0 (not wall time: mixing
   the two time bases would put 56 years between the first and later messages and break
@@ -31,6 +37,7 @@ from pathlib import Path
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.subscription import Subscription
@@ -134,11 +141,13 @@ class Recorder(Node):
         self.skipped: set[str] = set()
         self.subs: dict[str, tuple[Subscription, Connection]] = {}
         self.counts: dict[str, int] = {}
-        self.create_timer(self.p["poll_period"], self.discover)
-        self.create_timer(self.p["flush_period"], lambda: flush(self.writer))
+        # wall-clock timers: discovery and disk writes go on while a sim-time clock stands still
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(self.p["poll_period"], self.discover, clock=steady)
+        self.create_timer(self.p["flush_period"], lambda: flush(self.writer), clock=steady)
         if self.p["diagnostics_period"] > 0:
             self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
-            self.create_timer(self.p["diagnostics_period"], self.publish_diagnostics)
+            self.create_timer(self.p["diagnostics_period"], self.publish_diagnostics, clock=steady)
         self.discover()
         self.get_logger().info(f"recording {len(self.wanted)} topics into {self.path}")
 
@@ -203,7 +212,13 @@ class Recorder(Node):
         return [t for t in self.wanted if t not in self.subs]
 
     def publish_diagnostics(self) -> None:
-        values = {t: self.counts.get(t, 0) for t in self.wanted}
+        """Messages per topic, and ``TOPIC publishers``: how many this recorder has matched."""
+        values: dict[str, int] = {}
+        for t in self.wanted:
+            values[t] = self.counts.get(t, 0)
+            values[f"{t} publishers"] = (
+                self.subs[t][0].get_publisher_count() if t in self.subs else 0
+            )
         missing = self.missing()
         message = f"{sum(self.counts.values())} messages on {len(self.subs)} topics"
         if missing:
