@@ -284,3 +284,16 @@ def test_other_hue_ranges() -> None:
     found = detector.detect(synthetic.finish(image, 5.0, rng), "rgb8")
     assert found is not None and found.candidates == 1
     assert math.hypot(found.u - 250.4, found.v - 130.7) < 0.2
+
+
+def test_degenerate_images_do_not_raise() -> None:
+    """Blobs that fill the image or have no contrast: an answer, never an exception."""
+    bright = Detector(DetectorConfig(method="bright", min_area=1, min_circularity=0.0))
+    white = np.full((13, 10), 255, np.uint8)
+    found = bright.detect(white, "mono8")
+    assert found is not None and (found.u, found.v) == (4.5, 6.0)
+    red = np.zeros((13, 10, 4), np.uint8)
+    red[..., 0], red[..., 3] = 220, 255
+    assert COLOUR.detect(red, "rgba8") is not None
+    for shape in ((1, 1), (2, 3), (1, 40)):
+        assert bright.detect(np.zeros(shape, np.uint8), "mono8", Window(0.0, 0.0, 5.0)) is None

@@ -81,8 +81,10 @@ def refine(score: np.ndarray, blob: np.ndarray) -> tuple[float, float, float]:
     grown = cv2.dilate(blob, _K3)
     ring = cv2.dilate(grown, _K3) & ~grown
     band = (grown > 0) & (core == 0)
-    lo = float(np.median(score[ring > 0])) if ring.any() else float(score[band].min())
     weights = (core > 0).astype(np.float32)
+    if not band.any():  # the blob fills the whole ROI: no edge to weigh
+        return _binary_centroid(blob)
+    lo = float(np.median(score[ring > 0])) if ring.any() else float(score[band].min())
     if weights.any():
         # local inside level: the mean of the nearest core pixels (within 3x3, else 5x5)
         hi = np.full(int(band.sum()), float(score[core > 0].mean()), np.float32)
@@ -94,6 +96,8 @@ def refine(score: np.ndarray, blob: np.ndarray) -> tuple[float, float, float]:
         hi = float(score[blob > 0].max())
     weights[band] = np.clip((score[band] - lo) / np.maximum(hi - lo, 1e-6), 0.0, 1.0)
     area = float(weights.sum())
+    if area < 0.5:  # no contrast to weigh with (a flat image): the mask's own centroid
+        return _binary_centroid(blob)
     # a partly covered pixel's mass lies on the inner side of its centre: (1 - w) / 2 px
     # along the inward normal (the weights' gradient), for a straight edge through the pixel
     gx = cv2.Sobel(weights, cv2.CV_32F, 1, 0)[band]
@@ -104,6 +108,11 @@ def refine(score: np.ndarray, blob: np.ndarray) -> tuple[float, float, float]:
     mx = float(w @ xs) + float(weights[band] @ (shift * gx))
     my = float(w @ ys) + float(weights[band] @ (shift * gy))
     return mx / area, my / area, area
+
+
+def _binary_centroid(blob: np.ndarray) -> tuple[float, float, float]:
+    ys, xs = np.nonzero(blob)
+    return float(xs.mean()), float(ys.mean()), float(len(xs))
 
 
 def _segment(t: float) -> tuple[float, float]:
