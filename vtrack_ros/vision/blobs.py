@@ -6,8 +6,10 @@ its centre is (u, v) = (j, i), as in OpenCV and ``sensor_msgs/CameraInfo``.
 The centroid is edge-weighted: pixels well inside the blob count 1, pixels of the one-pixel
 band around its edge count their coverage, estimated by linear interpolation of a score
 (linear in the pixel colour, so it mixes linearly with anti-aliasing) between the local
-background level and the local inside level. Interior noise and shading then do not move the
-centroid, and the edge pixels give the sub-pixel position.
+background level and the local inside level; an edge pixel's mass is placed (1 - w) / 2 px
+inside its centre along the weights' gradient. Interior noise and shading then do not move
+the centroid, the edge pixels give the sub-pixel position, and the visible part of a disc cut
+by the image border has the right area and first moment for :func:`truncated_disc`.
 """
 
 from __future__ import annotations
