@@ -284,3 +284,27 @@ def test_phi_normalised_only_when_scales_differ() -> None:
     out, divided = plot.normalised(phi)
     assert divided
     np.testing.assert_allclose(out, [[1.0, 1.0, 0.0], [2.0, 1.5, 1.0]])
+
+
+def test_most_changed_prefers_parameters_with_an_initial_value() -> None:
+    t = np.linspace(0.0, 1.0, 11)[:, None]
+    phi = np.hstack([0 * t + 2.0, 0.5 * t, 1.0 + 0.01 * t, 1.0 + 0.3 * t, 3.0 - 0.6 * t])
+    np.testing.assert_array_equal(plot.most_changed(phi), [1, 2, 3, 4])  # column 0 is constant
+    np.testing.assert_array_equal(plot.most_changed(phi, 2), [3, 4])  # biggest relative change
+    assert set(plot.most_changed(phi, 3)) == {2, 3, 4}  # the zero-start one comes last
+
+
+def test_simulation_output_gives_the_same_numbers(tmp_path: Path) -> None:
+    run = synthetic_run(200)
+    tau = np.tile([0.1, -0.4, 0.2], (200, 1))
+    np.savez(
+        tmp_path / "timeseries.npz",
+        t=run["t"], dy=run["dy"], x_hat=run["x_hat"], x_true=run["truth"],
+        phi_hat=run["phi"], tau=tau, q=np.zeros((200, 3)),
+    )  # fmt: skip
+    assert report.main([str(tmp_path), "--settle", "2", "--json", str(tmp_path / "s.json")]) == 0
+    s = json.loads((tmp_path / "s.json").read_text())
+    expected = metrics.summarize(run["t"], run["dy"], tau, settle=2.0)
+    assert {k: s[k] for k in expected} == expected
+    assert plot.main([str(tmp_path)]) == 0
+    assert (tmp_path / "figure.png").stat().st_size > 20_000

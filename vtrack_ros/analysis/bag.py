@@ -268,3 +268,39 @@ def _level(level: Any) -> int:
 
 def _values(status: Any) -> dict[str, str]:
     return {kv.key: kv.value for kv in status.values}
+
+
+SIMULATION = "timeseries.npz"  # what `vtrack simulate --out DIR` writes
+_FROM_SIMULATION = {  # npz key -> series name
+    "dy": "image_error",
+    "x_hat": "object_estimate",
+    "x_true": "ground_truth",
+    "phi_hat": "phi_hat",
+    "tau": "effort_command",
+    "q": "joint_position",
+}
+
+
+def from_arrays(path: Path, t: np.ndarray, arrays: Mapping[str, np.ndarray]) -> Recording:
+    """A recording of series sampled at ``t`` (N,): name -> (N, k) values (names of SIGNALS)."""
+    t = np.asarray(t, dtype=float)
+    t0 = float(t[0]) if len(t) else 0.0
+    series = {}
+    for name, v in arrays.items():
+        v = np.asarray(v, dtype=float).reshape(len(t), -1)
+        labels = SIGNALS[name].labels
+        if not isinstance(labels, tuple) or len(labels) != v.shape[1]:
+            labels = tuple(f"{name}[{i}]" for i in range(v.shape[1]))
+        series[name] = Series(t - t0, v, labels)
+    return Recording(path, t0, series, [], {})
+
+
+def open_run(path: str | Path) -> Recording:
+    """A bag (see :func:`load`), or the ``timeseries.npz`` of ``vtrack simulate`` (or its dir)."""
+    path = Path(path)
+    npz = path / SIMULATION if path.is_dir() else path
+    if npz.suffix == ".npz" and npz.exists() and not (npz.parent / "metadata.yaml").exists():
+        with np.load(npz) as data:
+            arrays = {name: data[key] for key, name in _FROM_SIMULATION.items() if key in data}
+            return from_arrays(npz.parent, data["t"], arrays)
+    return load(path)

@@ -17,12 +17,13 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from vtrack_ros.analysis.bag import BagError, Recording, Series, load
+from vtrack_ros.analysis.bag import BagError, Recording, Series, open_run
 from vtrack_ros.analysis.metrics import default_settle
 
 COLORS = ("tab:blue", "tab:orange", "tab:green")
 PHI_TITLE = r"(c) estimated dynamic parameters $\hat\phi$"
-LEGEND_MAX = 12  # more parameters than this: no legend, the count goes into the title
+SHOWN_MAX = 8  # parameters drawn at most: those that change most (the paper shows "part")
+OUTSIDE = {"loc": "upper left", "bbox_to_anchor": (1.01, 1.0), "fontsize": 9}  # legends
 
 
 def normalised(phi: np.ndarray) -> tuple[np.ndarray, bool]:
@@ -39,6 +40,19 @@ def normalised(phi: np.ndarray) -> tuple[np.ndarray, bool]:
     return phi / scale, True
 
 
+def most_changed(phi: np.ndarray, count: int = SHOWN_MAX) -> np.ndarray:
+    """Indices of the (at most ``count``) columns of φ̂ (N, p) that change most, relative to
+    their size (|φ̂(0)|, or the largest |φ̂| when φ̂(0) = 0); constant columns are left out,
+    columns with φ̂(0) ≠ 0 come first (their ratio to the initial guess means something)."""
+    first = np.abs(phi[0])
+    peak = np.nanmax(np.abs(phi), axis=0)
+    scale = np.where(first > 0, first, np.where(peak > 0, peak, 1.0))
+    change = np.nanmax(np.abs(phi - phi[0]), axis=0) / scale
+    moving = np.flatnonzero(change > 1e-9)
+    order = np.lexsort((-change[moving], first[moving] == 0))
+    return np.sort(moving[order][:count])
+
+
 def _missing(ax: Axes, what: str) -> None:
     ax.text(0.5, 0.5, f"no {what} in this bag", ha="center", va="center", transform=ax.transAxes)
 
@@ -52,7 +66,7 @@ def _errors(ax: Axes, err: Series | None, settle: float) -> None:
     for i, name in enumerate(("u", "v")):
         ax.plot(err.t, err.v[:, i], color=COLORS[i], lw=1.2, label=f"$\\Delta {name}$")
     ax.axhline(0.0, color="0.6", lw=0.6)
-    ax.legend(loc="upper right")
+    ax.legend(**OUTSIDE)
     late = err.t >= settle
     if late.sum() > 1 and settle > err.t[0]:
         inset = ax.inset_axes((0.45, 0.12, 0.38, 0.5))
@@ -78,7 +92,7 @@ def _object(ax: Axes, est: Series | None, truth: Series | None) -> None:
             ax.plot(
                 truth.t, truth.v[:, i], color=COLORS[i], lw=1.0, ls="--", label=f"${axis}$ true"
             )
-    ax.legend(loc="upper right", ncol=3, fontsize=8)  # one column per axis
+    ax.legend(**OUTSIDE)
 
 
 def _parameters(ax: Axes, phi: Series | None) -> None:
@@ -87,18 +101,20 @@ def _parameters(ax: Axes, phi: Series | None) -> None:
         ax.set_ylabel(r"$\hat\phi$")
         _missing(ax, "φ̂")
         return
-    values, divided = normalised(phi.v)
+    p = phi.v.shape[1]
+    shown = most_changed(phi.v)
+    if len(shown) == 0:  # nothing adapts: show them all, flat
+        shown = np.arange(min(p, SHOWN_MAX))
+    values, divided = normalised(phi.v[:, shown])
     ax.set_ylabel(r"$\hat\phi_k\,/\,|\hat\phi_k(0)|$" if divided else r"$\hat\phi_k$ [SI units]")
-    p = values.shape[1]
-    cmap = matplotlib.colormaps["tab10" if p <= 10 else "tab20"]
-    for k in range(p):
-        ax.plot(
-            phi.t, values[:, k], color=cmap(k % cmap.N), lw=1.0, label=f"$\\hat\\phi_{{{k + 1}}}$"
-        )
-    if p <= LEGEND_MAX:
-        ax.legend(loc="best", ncol=min(p, 6), fontsize=8)
-    else:
-        ax.set_title(f"{PHI_TITLE} ({p} parameters)", loc="left")
+    cmap = matplotlib.colormaps["tab10" if len(shown) <= 10 else "tab20"]
+    for i, k in enumerate(shown):
+        label = f"$\\hat\\phi_{{{k + 1}}}$"
+        ax.plot(phi.t, values[:, i], color=cmap(i % cmap.N), lw=1.0, label=label)
+    ax.legend(**OUTSIDE)
+    if len(shown) < p:
+        what = "that change most" if len(shown) == SHOWN_MAX else "that change"
+        ax.set_title(f"{PHI_TITLE}: the {len(shown)} of {p} {what}", loc="left")
 
 
 def figure(rec: Recording, settle: float | None = None, title: str | None = None) -> Figure:
@@ -106,7 +122,7 @@ def figure(rec: Recording, settle: float | None = None, title: str | None = None
     err = rec.get("image_error")
     if settle is None:
         settle = default_settle(err.t) if err is not None else 0.0
-    fig = Figure(figsize=(8.5, 10), layout="constrained")  # no pyplot: Agg, no global state
+    fig = Figure(figsize=(9.5, 10), layout="constrained")  # no pyplot: Agg, no global state
     axes = fig.subplots(3, 1, sharex=True)
     _errors(axes[0], err, settle)
     _object(axes[1], rec.get("object_estimate"), rec.get("ground_truth"))
@@ -120,21 +136,27 @@ def figure(rec: Recording, settle: float | None = None, title: str | None = None
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="vtrack plot", description=__doc__.splitlines()[0])
-    parser.add_argument("bag", type=Path, help="rosbag2 bag directory")
     parser.add_argument(
-        "-o", "--output", type=Path, help="image file (default: figure.png next to the bag)"
+        "bag", type=Path, help="rosbag2 bag directory (or vtrack simulate --out DIR)"
+    )
+    parser.add_argument(
+        "-o",
+        "--output",
+        type=Path,
+        help="image file (default: figure.png next to the bag, or in the simulation dir)",
     )
     parser.add_argument(
         "--settle", type=float, help="start of the zoom [s] (default: half the run)"
     )
     parser.add_argument("--title", help="figure title")
     args = parser.parse_args(argv)
-    out = args.output or args.bag.resolve().parent / "figure.png"
     try:
-        rec = load(args.bag)
+        rec = open_run(args.bag)
     except BagError as exc:
         print(f"vtrack plot: {exc}", file=sys.stderr)
         return 2
+    is_bag = (rec.path / "metadata.yaml").exists()
+    out = args.output or (rec.path.resolve().parent if is_bag else rec.path) / "figure.png"
     figure(rec, args.settle, args.title).savefig(out, dpi=130)
     print(out)
     return 0

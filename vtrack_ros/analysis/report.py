@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from vtrack_ros.analysis.bag import BagError, Recording, load
+from vtrack_ros.analysis.bag import BagError, Recording, open_run
 from vtrack_ros.analysis.metrics import SETTLE_THRESHOLD_PX, periods_missed, summarize
 
 LEVELS = ("ok", "warn", "error", "stale")
@@ -102,7 +102,9 @@ def markdown(s: dict[str, Any]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="vtrack report", description=__doc__.splitlines()[0])
-    parser.add_argument("bag", type=Path, help="rosbag2 bag directory")
+    parser.add_argument(
+        "bag", type=Path, help="rosbag2 bag directory (or vtrack simulate --out DIR)"
+    )
     parser.add_argument(
         "--settle", type=float, help="metrics over t >= S [s] (default: half the run)"
     )
@@ -116,7 +118,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--md", type=Path, help="write the summary as Markdown here")
     args = parser.parse_args(argv)
     try:
-        s = summary(load(args.bag), args.settle, args.threshold)
+        s = summary(open_run(args.bag), args.settle, args.threshold)
     except BagError as exc:
         print(f"vtrack report: {exc}", file=sys.stderr)
         return 2

@@ -64,7 +64,7 @@ PARAMS = (
     Param("output", "", "bag directory to create; empty: rosbag2_YYYY_MM_DD-HH_MM_SS"),
     Param("storage", "mcap", "rosbag2 storage plugin", choices=("mcap", "sqlite3")),
     Param("queue_depth", 10000, "subscription queue depth (keep last)", min=1, max=1_000_000),
-    Param("poll_period", 0.5, "period of looking for new topics [s]", min=0.0, exclusive_min=True),
+    Param("poll_period", 0.25, "period of looking for new topics [s]", min=0.0, exclusive_min=True),
     Param("flush_period", 1.0, "period of writing to disk [s]", min=0.0, exclusive_min=True),
     Param("diagnostics_period", 1.0, "period of /diagnostics with counts [s]; 0: off", min=0.0),
 )
