@@ -1,0 +1,242 @@
+"""The bridge as a process: topics, rates per sim second, camera_info, commands, time modes."""
+
+from __future__ import annotations
+
+import os
+import time
+from collections import defaultdict
+
+import numpy as np
+import pytest
+import rclpy
+from geometry_msgs.msg import PointStamped
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from rclpy.executors import SingleThreadedExecutor
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import CameraInfo, Image, JointState
+from std_msgs.msg import Float64MultiArray
+
+from vtrack_ros import topics
+from vtrack_ros.core.trajectories import TrajectorySpec, make_trajectory
+from vtrack_ros.nodes.runtime import seconds
+from vtrack_ros.paths import config_path
+
+# 768 kB images at 100 frames/s need Fast DDS's larger shared-memory segment in every
+# participant that receives them (see config/fastdds.xml). Fast DDS reads the file once per
+# process, at its first participant, so this is set at import (collection), before any test.
+# Belongs in conftest.py for all tests; until then, here.
+os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(config_path("fastdds.xml")))
+
+pytestmark = pytest.mark.ros
+FAST = ("-p", "renderer:=fast", "-p", "startup_timeout:=20.0")
+NAMES = ["joint1", "joint2", "joint3"]
+
+
+class Probe:
+    """In-process rclpy node in the bridge's domain: records what it publishes, answers it.
+
+    ``answer(msg)`` returns the commands to send for a joint state (default: zero effort
+    stamped with the joint state's stamp), or None for none.
+    """
+
+    def __init__(self, domain_id: int, answer=None) -> None:
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node("probe", context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.got: dict[str, list] = defaultdict(list)
+        self.answer = answer
+        self.cmd = self.node.create_publisher(JointState, topics.EFFORT_COMMAND, 10)
+        self.array = self.node.create_publisher(Float64MultiArray, topics.EFFORT_CONTROLLER, 10)
+        for topic, kind in (
+            (topics.JOINT_STATES, JointState),
+            (topics.IMAGE, Image),
+            (topics.CAMERA_INFO, CameraInfo),
+            (topics.GROUND_TRUTH, PointStamped),
+            (topics.CLOCK, Clock),
+        ):
+            self.node.create_subscription(kind, topic, self._recorder(topic), 10)
+
+    def _recorder(self, topic: str):
+        def record(msg) -> None:
+            self.got[topic].append(msg)
+            if topic == topics.JOINT_STATES and self.answer is not None:
+                for command in self.answer(msg) or []:
+                    self.cmd.publish(command)
+
+        return record
+
+    def spin_until(self, done, timeout: float) -> None:
+        end = time.monotonic() + timeout
+        while not done() and time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def spin_while_running(self, proc, timeout: float) -> None:
+        self.spin_until(lambda: proc.poll() is not None, timeout)
+        self.spin_until(lambda: False, 0.3)  # what was still in flight
+
+    def set_paused(self, value: bool) -> bool:
+        client = self.node.create_client(SetParameters, "/sim_bridge/set_parameters")
+        assert client.wait_for_service(timeout_sec=10.0)
+        value_msg = ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=value)
+        future = client.call_async(
+            SetParameters.Request(parameters=[Parameter(name="paused", value=value_msg)])
+        )
+        self.spin_until(future.done, 10.0)
+        return future.result().results[0].successful
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+def command(stamp, efforts, names=NAMES) -> JointState:
+    msg = JointState(name=list(names), effort=[float(e) for e in efforts])
+    msg.header.stamp = stamp
+    return msg
+
+
+def lockstep_answer(msg: JointState) -> list[JointState]:
+    """Zero effort, except: bad commands first at t = 0.10 s, an over-limit one at 0.20 s."""
+    k = round(seconds(msg.header.stamp) / 0.01)
+    stamp = msg.header.stamp
+    if k == 10:
+        return [
+            command(stamp, [0, 0, 0], ["joint1", "joint2", "elbow"]),  # unknown name
+            command(stamp, [0, 0], ["joint1", "joint2", "joint3"]),  # wrong length
+            command(stamp, [0, np.nan, 0]),  # not finite
+            command(stamp, [0, 0, 0]),
+        ]
+    if k == 20:  # names in another order; joint1's 5 N m is clipped to its 1 N m limit
+        return [command(stamp, [0.0, 0.0, 5.0], ["joint3", "joint2", "joint1"])]
+    return [command(stamp, [0, 0, 0])]
+
+
+@pytest.fixture
+def probe_factory(ros_env):
+    probes = []
+
+    def make(answer=None) -> Probe:
+        probes.append(Probe(int(ros_env["ROS_DOMAIN_ID"]), answer))
+        return probes[-1]
+
+    yield make
+    for p in probes:
+        p.close()
+
+
+@pytest.mark.timeout(90)
+def test_lockstep_publishes_every_topic_each_period_and_rejects_bad_commands(
+    processes, probe_factory
+):
+    probe = probe_factory(lockstep_answer)
+    proc = processes.node("sim_bridge", *FAST, "-p", "duration:=1.5")
+    probe.spin_while_running(proc, 60.0)
+    log = processes.log(proc)
+    assert proc.returncode == 0, log
+
+    states = probe.got[topics.JOINT_STATES]
+    ks = [round(seconds(m.header.stamp) / 0.01) for m in states]
+    assert ks == list(range(len(ks))) and len(ks) >= 150  # t = 0, 0.01, ... 1.5: none lost
+    assert all(m.name == NAMES and len(m.position) == len(m.velocity) == 3 for m in states)
+    assert list(states[0].position) == pytest.approx([0.05, 0.0, 0.0])
+    assert list(states[21].effort) == [1.0, 0.0, 0.0]  # the command of t = 0.20 s, clipped
+    assert list(states[11].effort) == [0.0, 0.0, 0.0]  # the bad ones at 0.10 s were dropped
+    assert np.all(np.isfinite([m.position for m in states]))
+    assert "rejected" in log and "elbow" in log
+
+    for topic in (topics.IMAGE, topics.CAMERA_INFO, topics.GROUND_TRUTH):
+        stamps = [round(seconds(m.header.stamp) / 0.01) for m in probe.got[topic]]
+        assert stamps == ks[: len(stamps)] and len(stamps) >= len(ks) - 1, topic
+    # rates per sim second: 100 joint states, 100 frames (camera every period)
+    assert sum(1 for k in ks if k < 100) == 100
+    assert sum(1 for m in probe.got[topics.IMAGE] if seconds(m.header.stamp) < 1.0) == 100
+    clock = [seconds(m.clock) for m in probe.got[topics.CLOCK]]
+    assert clock == sorted(clock) and clock[-1] == pytest.approx(1.5)
+
+    image = probe.got[topics.IMAGE][0]
+    assert (image.width, image.height, image.encoding, image.step) == (640, 400, "rgb8", 1920)
+    assert len(image.data) == 640 * 400 * 3 and image.header.frame_id == "camera_optical_frame"
+    pixels = np.frombuffer(bytes(image.data), dtype=np.uint8).reshape(400, 640, 3)
+    assert (pixels == (220, 30, 30)).all(axis=2).sum() > 1000  # the target is in view
+    info = probe.got[topics.CAMERA_INFO][0]
+    assert list(info.k) == [2182.0, 0.0, 340.0, 0.0, 2186.0, 199.0, 0.0, 0.0, 1.0]
+    assert list(info.p) == [2182.0, 0.0, 340.0, 0.0, 0.0, 2186.0, 199.0, 0.0, 0.0, 0.0, 1.0, 0.0]
+    assert (info.width, info.height, info.header.frame_id) == (640, 400, "camera_optical_frame")
+
+    trajectory = make_trajectory(TrajectorySpec())
+    for m in probe.got[topics.GROUND_TRUTH][::25]:
+        assert m.header.frame_id == "base_link"
+        p = [m.point.x, m.point.y, m.point.z]
+        assert p == pytest.approx(trajectory.position(seconds(m.header.stamp)).tolist())
+
+
+@pytest.mark.timeout(60)
+def test_lockstep_without_a_controller_times_out_to_zero_torque(processes, probe_factory):
+    probe = probe_factory()  # connects (the bridge waits for that), never answers
+    proc = processes.node(
+        "sim_bridge",
+        *("-p", "startup_timeout:=20.0", "-p", "lockstep_timeout:=0.05"),
+        *("-p", "duration:=0.3", "-p", "camera_rate:=50.0"),
+    )
+    probe.spin_while_running(proc, 40.0)
+    log = processes.log(proc)
+    assert proc.returncode == 0, log
+    assert "no effort command" in log and "zero torque" in log
+    states = probe.got[topics.JOINT_STATES]
+    assert states and all(list(m.effort) == [0.0, 0.0, 0.0] for m in states)
+    assert states[-1].position[1] > 0.01  # joint 2 sags under gravity without torque
+    images = [round(seconds(m.header.stamp) / 0.01) for m in probe.got[topics.IMAGE]]
+    assert images and all(k % 2 == 0 for k in images)  # 50 frames/s: every other period
+
+
+@pytest.mark.timeout(60)
+def test_pause_withholds_joint_states_but_keeps_the_clock(processes, probe_factory):
+    probe = probe_factory(lambda m: [command(m.header.stamp, [0, 0, 0])])
+    proc = processes.node("sim_bridge", *FAST, "-p", "duration:=1.0")
+    probe.spin_until(lambda: len(probe.got[topics.JOINT_STATES]) >= 20, 30.0)
+    assert probe.set_paused(True)
+    n_states, n_clock = len(probe.got[topics.JOINT_STATES]), len(probe.got[topics.CLOCK])
+    probe.spin_until(lambda: len(probe.got[topics.CLOCK]) >= n_clock + 20, 10.0)
+    paused_states = len(probe.got[topics.JOINT_STATES]) - n_states
+    assert paused_states <= 1  # at most one in flight when the pause began
+    assert len(probe.got[topics.CLOCK]) >= n_clock + 20  # sim time goes on
+    assert probe.set_paused(False)
+    probe.spin_while_running(proc, 30.0)
+    assert proc.returncode == 0, processes.log(proc)
+    stamps = [seconds(m.header.stamp) for m in probe.got[topics.JOINT_STATES]]
+    assert stamps[-1] == pytest.approx(1.0)
+    gaps = np.diff(stamps)
+    assert gaps.max() >= 0.19  # the pause left a hole of 20 periods or more
+
+
+@pytest.mark.timeout(60)
+def test_realtime_mode_applies_the_latest_array_command(processes, probe_factory):
+    probe = probe_factory()
+    proc = processes.node("sim_bridge", *FAST, "-p", "time_mode:=realtime", "-p", "duration:=3.0")
+
+    def push() -> bool:
+        probe.array.publish(Float64MultiArray(data=[5.0, 0.0, 0.0]))
+        states = probe.got[topics.JOINT_STATES]
+        return bool(states) and states[-1].effort[0] == 1.0
+
+    probe.spin_until(push, 30.0)
+    probe.array.publish(Float64MultiArray(data=[0.0, 0.0]))  # wrong length: rejected
+    probe.spin_while_running(proc, 30.0)
+    log = processes.log(proc)
+    assert proc.returncode == 0, log
+    states = probe.got[topics.JOINT_STATES]
+    assert any(m.effort[0] == 1.0 for m in states)  # 5 N m clipped to the limit
+    assert "rejected" in log
+    assert abs(seconds(states[-1].header.stamp) - time.time()) < 30.0  # wall-clock stamps
+    assert not probe.got[topics.CLOCK]
+
+
+@pytest.mark.timeout(30)
+def test_bad_parameters_exit_2_naming_the_parameter(processes):
+    proc = processes.node("sim_bridge", "-p", "camera_rate:=30.0")
+    assert proc.wait(20) == 2
+    assert "camera_rate" in processes.log(proc)
