@@ -6,6 +6,7 @@ the bridge's node test and its speed benchmark.
 
 from __future__ import annotations
 
+from rclpy.context import Context
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
@@ -15,8 +16,8 @@ from vtrack_ros import topics
 class ZeroResponder(Node):
     """Counts the joint states it answered in ``answered``."""
 
-    def __init__(self, name: str = "zero_responder") -> None:
-        super().__init__(name)
+    def __init__(self, name: str = "zero_responder", context: Context | None = None) -> None:
+        super().__init__(name, context=context)
         self.answered = 0
         self.pub = self.create_publisher(JointState, topics.EFFORT_COMMAND, 10)
         self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, 10)

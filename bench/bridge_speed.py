@@ -1,0 +1,145 @@
+"""Speed of the PyBullet bridge: renderers, physics, and the bridge alone in lockstep.
+
+    .venv/bin/python bench/bridge_speed.py [--seconds 5] [--no-ros]
+
+Prints one table: frames/s of each renderer at 640x400 (a moving target), physics steps/s
+(1 kHz steps with the armature emulation), the world's real-time factor without ROS (10
+physics steps and one frame per 10 ms period), and the real-time factor of the bridge node
+in lockstep with a trivial in-process responder (zero effort stamped like the joint state),
+without and with an extra image subscriber (what the vision node adds to the transport).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from sim_bridge.world import ImageOptions, World, WorldConfig  # noqa: E402
+from vtrack_ros.paths import config_path  # noqa: E402
+
+warnings.filterwarnings("ignore", message="link .* URDF inertia")
+
+
+def renderer_fps(renderer: str, frames: int, image: ImageOptions | None = None) -> float:
+    """Frames/s of rendering (and noise) a target moving on the default circle."""
+    image = image or ImageOptions()
+    samples = 5 if image.motion_blur else 1
+    with World(WorldConfig(renderer=renderer, image=image)) as world:
+        T = world.camera_pose()
+        frames_views = [
+            [(T, world.target(0.01 * k - 0.001 * i)) for i in range(samples)] for k in range(frames)
+        ]
+        start = time.perf_counter()
+        for views in frames_views:
+            world.effects.apply(world.renderer.render(views))
+        return frames / (time.perf_counter() - start)
+
+
+def physics_rate(steps: int) -> float:
+    with World() as world:
+        tau = np.zeros(3)
+        start = time.perf_counter()
+        for _ in range(steps):
+            world.arm.step(tau)
+        return steps / (time.perf_counter() - start)
+
+
+def world_rtf(seconds: float) -> float:
+    with World() as world:
+        start = time.perf_counter()
+        while world.t < seconds - 1e-9:
+            q = world.state()[0]
+            world.step(world.model.gravity(q), 0.01)
+            world.capture()
+        return seconds / (time.perf_counter() - start)
+
+
+def bridge_rtf(seconds: float, with_image_subscriber: bool) -> tuple[float, int]:
+    """(real-time factor, lockstep timeouts) of the bridge process with a zero responder."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from sensor_msgs.msg import Image
+
+    from sim_bridge.responder import ZeroResponder
+    from vtrack_ros import topics
+
+    env = dict(os.environ, PYTHONPATH=str(ROOT), PYTHONUNBUFFERED="1")
+    cmd = [sys.executable, "-m", "vtrack_ros.cli", "node", "sim_bridge", "--ros-args"]
+    cmd += ["-p", f"duration:={seconds}", "-p", "renderer:=fast"]
+    proc = subprocess.Popen(
+        cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+    )
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    responder = ZeroResponder(context=context)
+    frames = []
+    if with_image_subscriber:
+        responder.create_subscription(Image, topics.IMAGE, frames.append, 10)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(responder)
+    first = None
+    try:
+        while proc.poll() is None:
+            executor.spin_once(timeout_sec=0.05)
+            if first is None and responder.answered:
+                first = time.perf_counter()
+        wall = time.perf_counter() - (first or time.perf_counter())
+    finally:
+        executor.shutdown()
+        responder.destroy_node()
+        rclpy.shutdown(context=context)
+        if proc.poll() is None:
+            proc.kill()
+    timeouts = proc.stderr.read().count("no effort command")
+    return (seconds / wall if wall > 0 else float("nan")), timeouts
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=5.0, help="sim seconds per RTF run")
+    parser.add_argument("--no-ros", action="store_true", help="skip the node runs")
+    args = parser.parse_args(argv)
+    os.environ.setdefault("ROS_DOMAIN_ID", str(200 + os.getpid() % 30))
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(config_path("fastdds.xml")))
+
+    rows: list[tuple[str, str]] = [
+        ("TinyRenderer, whole scene [frames/s]", f"{renderer_fps('tiny', 40):.0f}"),
+        ("fast renderer [frames/s]", f"{renderer_fps('fast', 2000):.0f}"),
+        (
+            "fast renderer + noise sigma 3 [frames/s]",
+            f"{renderer_fps('fast', 1000, ImageOptions(noise_sigma=3.0)):.0f}",
+        ),
+        (
+            "fast renderer + motion blur [frames/s]",
+            f"{renderer_fps('fast', 1000, ImageOptions(motion_blur=True)):.0f}",
+        ),
+        ("physics steps/s (3 joints, armature)", f"{physics_rate(5000):.0f}"),
+        ("world alone, 1 kHz + 100 frames/s [x real time]", f"{world_rtf(args.seconds):.1f}"),
+    ]
+    if not args.no_ros:
+        for label, subscriber in (("", False), (" + image subscriber", True)):
+            rtf, timeouts = bridge_rtf(args.seconds, subscriber)
+            rows.append(
+                (f"bridge node lockstep{label} [x real time]", f"{rtf:.1f} ({timeouts} timeouts)")
+            )
+    width = max(len(r[0]) for r in rows)
+    print(f"{'bridge speed (640x400, 1 kHz physics, 10 ms period)':<{width}}  value")
+    print("-" * (width + 20))
+    for label, value in rows:
+        print(f"{label:<{width}}  {value}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
