@@ -6,7 +6,10 @@ message definition and the RIHS01 type hash of ROS 2 Jazzy, and the publishers' 
 so Jazzy's ``ros2 bag info`` / ``ros2 bag play`` can read it.
 
 - Subscriptions are raw (serialized CDR bytes are written as received, never deserialized),
-  reliable unless every publisher is best effort, with a deep queue (``queue_depth``).
+  reliable unless every publisher is best effort, with a deep queue (``queue_depth``). They
+  belong to a second node that is never spun: every ``drain_period`` s one timer takes all
+  queued messages (measured, 12 topics at 100 Hz: 4 % of a core, against 20 % with one
+  executor callback per message).
 - Topics that appear later are found by polling the graph every ``poll_period`` s; a topic is
   subscribed once it has a publisher (whose type and QoS decide the subscription's).
   Polling, flushing and diagnostics run on the steady clock, so they go on while a sim-time
@@ -15,10 +18,11 @@ so Jazzy's ``ros2 bag info`` / ``ros2 bag play`` can read it.
   ``TOPIC``) and the publishers matched (``TOPIC publishers``); only once the recorder has
   matched a publisher are its messages sure to arrive (a reliable volatile reader drops what
   a writer sent before the reader matched it).
-- Log time of a message = the node's clock when it is taken. With ``use_sim_time`` the bag is
-  in sim time; messages taken before the first ``/clock`` are stamped 0 (not wall time: mixing
-  the two time bases would put 56 years between the first and later messages and break
-  ``ros2 bag play``).
+- Log time of a message = the node's clock when it is taken, so log times are quantised to
+  ``drain_period`` (header stamps are exact; the analysis uses those). With ``use_sim_time``
+  the bag is in sim time; messages taken before the first ``/clock`` are stamped 0 (not wall
+  time: mixing the two time bases would put 56 years between the first and later messages and
+  break ``ros2 bag play``).
 - SIGINT/SIGTERM: ``destroy_node`` first drains what the subscriptions still hold, then closes
   the bag (MCAP summary and footer, ``metadata.yaml``) and logs the per-topic counts.
 - Every ``flush_period`` s the open MCAP chunk is closed and written to the OS, so a SIGKILL
@@ -64,6 +68,9 @@ PARAMS = (
     Param("output", "", "bag directory to create; empty: rosbag2_YYYY_MM_DD-HH_MM_SS"),
     Param("storage", "mcap", "rosbag2 storage plugin", choices=("mcap", "sqlite3")),
     Param("queue_depth", 10000, "subscription queue depth (keep last)", min=1, max=1_000_000),
+    Param(
+        "drain_period", 0.05, "period of taking queued messages [s]", min=0.0, exclusive_min=True
+    ),
     Param("poll_period", 0.25, "period of looking for new topics [s]", min=0.0, exclusive_min=True),
     Param("flush_period", 1.0, "period of writing to disk [s]", min=0.0, exclusive_min=True),
     Param("diagnostics_period", 1.0, "period of /diagnostics with counts [s]; 0: off", min=0.0),
@@ -141,8 +148,17 @@ class Recorder(Node):
         self.skipped: set[str] = set()
         self.subs: dict[str, tuple[Subscription, Connection]] = {}
         self.counts: dict[str, int] = {}
+        # holds the subscriptions; never spun, so no executor callback per message
+        self.io = Node(
+            f"{self.get_name()}_io",
+            namespace=self.get_namespace(),
+            context=self.context,
+            start_parameter_services=False,
+            enable_rosout=False,
+        )
         # wall-clock timers: discovery and disk writes go on while a sim-time clock stands still
         steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(self.p["drain_period"], self.drain, clock=steady)
         self.create_timer(self.p["poll_period"], self.discover, clock=steady)
         self.create_timer(self.p["flush_period"], lambda: flush(self.writer), clock=steady)
         if self.p["diagnostics_period"] > 0:
@@ -187,26 +203,19 @@ class Recorder(Node):
             offered_qos_profiles=[to_bag_qos(q) for q in offered],
         )
         self.counts[topic] = 0
-        sub = self.create_subscription(
-            cls,
-            topic,
-            lambda data, t=topic, c=conn: self.write(t, c, data),
-            subscription_qos(offered, self.p["queue_depth"]),
-            raw=True,
-        )
+        qos = subscription_qos(offered, self.p["queue_depth"])
+        sub = self.io.create_subscription(cls, topic, lambda _: None, qos, raw=True)
         self.subs[topic] = (sub, conn)
         self.get_logger().info(f"recording {topic} [{msgtype}]")
 
-    def write(self, topic: str, conn: Connection, data: bytes) -> None:
-        self.writer.write(conn, self.get_clock().now().nanoseconds, data)
-        self.counts[topic] += 1
-
     def drain(self) -> None:
-        """Write what the subscriptions received but the executor has not taken yet."""
+        """Write every message the subscriptions hold, stamped with the clock now."""
+        now = self.get_clock().now().nanoseconds
         for topic, (sub, conn) in self.subs.items():
             with sub.handle:  # rclpy's own way of taking a message (executors.py)
                 while (taken := sub.handle.take_message(sub.msg_type, True)) is not None:
-                    self.write(topic, conn, taken[0])
+                    self.writer.write(conn, now, taken[0])
+                    self.counts[topic] += 1
 
     def missing(self) -> list[str]:
         return [t for t in self.wanted if t not in self.subs]
@@ -236,6 +245,7 @@ class Recorder(Node):
                 self.get_logger().info(report)
             else:
                 print(report, file=sys.stderr)
+        self.io.destroy_node()
         super().destroy_node()
 
 
