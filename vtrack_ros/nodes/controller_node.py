@@ -331,8 +331,10 @@ class ControllerNode(Node):
         else:
             self._outside = False
             self.rates.add_feature(t, y)
+        # sync: the feature of the pending joint state's stamp (even a bad one) is in
         pending = self._pending
-        if pending is not None and t >= pending[0]:
+        future = t > self._now() + self.supervisor.limits.stamp_tolerance
+        if pending is not None and t >= pending[0] and not future:
             self._answer_pending()
 
     def _on_camera_info(self, msg: CameraInfo) -> None:

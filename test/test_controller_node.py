@@ -1,0 +1,435 @@
+"""The controller node over rclpy: the core's torque in lockstep, rate, hold and recovery,
+fault, runtime gains, malformed messages, parameter files."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+
+import numpy as np
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PointStamped, Vector3Stamped
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import CameraInfo, JointState
+from std_msgs.msg import Float64MultiArray
+
+from vtrack_ros import topics
+from vtrack_ros.core.camera import Camera
+from vtrack_ros.core.controller import TrackingController
+from vtrack_ros.core.estimators import FeatureRates
+from vtrack_ros.core.gains import ControllerOptions, Gains
+from vtrack_ros.core.robot import RobotModel
+from vtrack_ros.nodes.controller_node import ControllerNode
+from vtrack_ros.nodes.params import ParameterError
+from vtrack_ros.nodes.runtime import stamp
+from vtrack_ros.paths import config_path
+
+pytestmark = pytest.mark.ros
+ROBOT = RobotModel.from_urdf(str(config_path("arm3dof.urdf")), "camera_optical_frame")
+CAMERA = Camera.paper()
+TARGET = np.array([0.72, 0.0, 0.15])  # 0.45 m in front of the camera at q = 0
+Q0 = np.array([0.05, 0.0, 0.0])
+
+
+def ns(msg) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def motion(t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Joint positions, rates (3,) and the target's image position (2,) at time t."""
+    w = 2 * np.pi * 0.5
+    q = Q0 + np.array([0.02, 0.03, -0.02]) * np.sin(w * t)
+    qd = np.array([0.02, 0.03, -0.02]) * w * np.cos(w * t)
+    x = TARGET + np.array([0.0, 0.02 * np.sin(w * t), 0.02 * np.cos(w * t)])
+    y, _ = CAMERA.project(ROBOT.kinematics(q)[0], x)
+    return q, qd, y
+
+
+class Peer:
+    """The rest of the system: clock, joint states, features, camera info; collects outputs."""
+
+    def __init__(self, context) -> None:
+        self.node = Node("peer", context=context)
+        pub = self.node.create_publisher
+        self.clock = pub(Clock, topics.CLOCK, 10)
+        self.joints = pub(JointState, topics.JOINT_STATES, 50)
+        self.feature = pub(PointStamped, topics.FEATURE, 50)
+        self.info = pub(CameraInfo, topics.CAMERA_INFO, 10)
+        self.efforts: list[JointState] = []
+        self.arrays: list[Float64MultiArray] = []
+        self.errors: list[Vector3Stamped] = []
+        self.objects: list[PointStamped] = []
+        self.phi: list[Float64MultiArray] = []
+        self.diagnostics: list[DiagnosticArray] = []
+        sub = self.node.create_subscription
+        sub(JointState, topics.EFFORT_COMMAND, self.efforts.append, 100)
+        sub(Float64MultiArray, topics.EFFORT_CONTROLLER, self.arrays.append, 100)
+        sub(Vector3Stamped, topics.IMAGE_ERROR, self.errors.append, 100)
+        sub(PointStamped, topics.OBJECT_ESTIMATE, self.objects.append, 100)
+        sub(Float64MultiArray, topics.PHI_HAT, self.phi.append, 100)
+        sub(DiagnosticArray, topics.DIAGNOSTICS, self.diagnostics.append, 100)
+
+    def send_joints(self, t: float, q, qd, names=("extra", "joint2", "joint3", "joint1")) -> None:
+        """A joint state in a scrambled order with an extra joint (matched by name)."""
+        values = {"extra": (7.0, 0.0), **{f"joint{i + 1}": (q[i], qd[i]) for i in range(3)}}
+        msg = JointState(name=list(names))
+        msg.position = [float(values[n][0]) for n in names]
+        msg.velocity = [float(values[n][1]) for n in names]
+        msg.header.stamp = stamp(t)
+        self.joints.publish(msg)
+
+    def send_feature(self, t: float, y) -> None:
+        msg = PointStamped()
+        msg.header.stamp = stamp(t)
+        msg.point.x, msg.point.y = float(y[0]), float(y[1])
+        self.feature.publish(msg)
+
+    def send_info(self) -> None:
+        info = CameraInfo(width=CAMERA.width, height=CAMERA.height)
+        info.k = CAMERA.K.ravel().tolist()
+        self.info.publish(info)
+
+    def statuses(self) -> list:
+        return [s for d in self.diagnostics for s in d.status if s.name == "vtrack/controller"]
+
+    def events(self) -> list[str]:
+        return [kv.value for s in self.statuses() for kv in s.values if kv.key == "event"]
+
+
+def spin_until(executor, condition: Callable[[], bool], timeout: float) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end and not condition():
+        executor.spin_once(timeout_sec=0.01)
+    return condition()
+
+
+@pytest.fixture
+def context() -> Iterator[object]:
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        yield ctx
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+def start(context, **params) -> tuple[ControllerNode, Peer, SingleThreadedExecutor]:
+    overrides = [Parameter(k, value=v) for k, v in params.items()]
+    node = ControllerNode(context=context, parameter_overrides=overrides)
+    peer = Peer(context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    executor.add_node(peer.node)
+    assert spin_until(
+        executor,
+        lambda: (
+            peer.joints.get_subscription_count() > 0
+            and peer.feature.get_subscription_count() > 0
+            and node.count_subscribers(topics.EFFORT_COMMAND) > 0
+            and node.count_subscribers(topics.DIAGNOSTICS) > 0
+        ),
+        10.0,
+    )
+    return node, peer, executor
+
+
+class Lockstep:
+    """Drives the node like the lockstep bridge: /clock t, joint state t, feature t, wait."""
+
+    def __init__(self, node: ControllerNode, peer: Peer, executor) -> None:
+        self.node, self.peer, self.executor = node, peer, executor
+
+    def clock(self, t: float) -> None:
+        self.peer.clock.publish(Clock(clock=stamp(t)))
+        t_ns = round(t * 1e9)
+        assert spin_until(
+            self.executor, lambda: self.node.get_clock().now().nanoseconds >= t_ns, 5.0
+        )
+
+    def step(self, t: float, q, qd, y, feature: bool = True) -> JointState:
+        self.clock(t)
+        self.peer.send_joints(t, q, qd)
+        if feature:
+            self.peer.send_feature(t, y)
+        t_ns = round(t * 1e9)
+        assert spin_until(
+            self.executor, lambda: any(ns(e) == t_ns for e in self.peer.efforts), 5.0
+        ), f"no effort command stamped {t}"
+        return next(e for e in self.peer.efforts if ns(e) == t_ns)
+
+
+LOCKSTEP = dict(
+    use_sim_time=True,
+    sync_inputs=True,
+    sync_wait=0.3,
+    diagnostics_period=0.1,
+    publish_ros2_control=True,
+    joints=["joint3", "joint1", "joint2"],
+)
+
+
+@pytest.mark.timeout(60)
+def test_lockstep_torque_equals_the_core_with_a_gain_change_and_bad_messages(context) -> None:
+    node, peer, executor = start(context, **LOCKSTEP)
+    drive = Lockstep(node, peer, executor)
+    t0 = 2.0
+    drive.clock(t0 - 0.01)
+    peer.send_info()
+    assert spin_until(executor, lambda: node.camera_ready, 5.0)
+
+    core = TrackingController(
+        ROBOT, CAMERA, Gains(), ControllerOptions("paper", ROBOT.effort_limit)
+    )
+    rates = FeatureRates("ego_motion", 0.1, 2)
+    order = [ROBOT.joint_names.index(j) for j in LOCKSTEP["joints"]]
+    expected, got = [], []
+    for k in range(40):
+        t = t0 + 0.01 * k
+        q, qd, y = motion(t)
+        if k == 20:  # ros2 param set, applied from this step on
+            results = node.set_parameters([Parameter("K1", value=[2.0, 1.5, 3.0])])
+            assert results[0].successful, results[0].reason
+            core.set_gains(core.gains.with_values(K1=[2.0, 1.5, 3.0]))
+        if k == 10:  # malformed messages: dropped, no effect on the result
+            bad = JointState(name=["joint1", "joint2", "joint3"], position=[0.0, np.nan, 0.0])
+            bad.velocity = [0.0, 0.0, 0.0]
+            peer.joints.publish(bad)
+            peer.joints.publish(JointState(name=["joint1", "joint3"], position=[0.0, 0.0],
+                                           velocity=[0.0, 0.0]))  # fmt: skip
+            peer.joints.publish(JointState(name=["joint1", "joint2", "joint3"],
+                                           position=[0.0, 0.0, 0.0], velocity=[0.0]))  # fmt: skip
+            peer.send_feature(t - 0.005, [np.nan, 200.0])
+            peer.send_feature(t + 1.0, [300.0, 200.0])
+        command = drive.step(t, q, qd, y)
+        rates.add_feature(t, y)
+        yy, yd, ydd, qdd = rates.at(t, qd, lambda y, q=q: core.image_jacobian(q, y))
+        result = core.step(q, qd, yy, yd, 0.01, qdd=qdd, ydd=ydd)
+        expected.append(result.tau[order])
+        got.append(np.array(command.effort))
+        assert command.name == LOCKSTEP["joints"]
+
+    np.testing.assert_allclose(np.array(got), np.array(expected), rtol=1e-9, atol=1e-12)
+    assert np.max(np.abs(np.array(expected)[21:] - np.array(expected)[19:-2])) > 0  # moving
+    assert node.supervisor.state.value == "tracking"
+    assert node.counts["dropped_joint_states"] == 3
+    assert node.counts["dropped_features"] == 2
+    assert node.counts["steps"] == 40 and node.counts["hold_steps"] == 0
+    # the state topics carry the same numbers, stamped like the command
+    outputs = (peer.errors, peer.arrays, peer.objects, peer.phi)
+    assert spin_until(executor, lambda: all(len(o) >= 40 for o in outputs), 5.0)
+    last = round((t0 + 0.39) * 1e9)
+    error = next(e for e in peer.errors if ns(e) == last)
+    np.testing.assert_allclose([error.vector.x, error.vector.y], result.dy, atol=1e-9)
+    x = next(e for e in peer.objects if ns(e) == last)
+    assert x.header.frame_id == "base_link"
+    np.testing.assert_allclose([x.point.x, x.point.y, x.point.z], result.x_hat, atol=1e-12)
+    np.testing.assert_allclose(peer.arrays[-1].data, got[-1], atol=0)
+    np.testing.assert_allclose(peer.phi[-1].data, result.phi_hat, rtol=1e-9, atol=1e-15)
+    assert "waiting -> tracking: inputs fresh" in peer.events()
+    last = {kv.key: kv.value for kv in peer.statuses()[-1].values}
+    assert last["state"] == "tracking" and int(last["steps"]) > 0
+
+
+@pytest.mark.timeout(60)
+def test_lockstep_outside_the_image_holds_and_a_core_fault_recovers(context, monkeypatch) -> None:
+    node, peer, executor = start(context, **LOCKSTEP, fault_retry=0.05, hold_damping=0.3)
+    drive = Lockstep(node, peer, executor)
+    drive.clock(0.99)
+    peer.send_info()
+    assert spin_until(executor, lambda: node.camera_ready, 5.0)
+    t = 1.0
+    order = [ROBOT.joint_names.index(j) for j in LOCKSTEP["joints"]]
+
+    def hold_torque(q, qd, damping=0.3):
+        tau = ROBOT.gravity_regressor(q) @ node.controller.phi_hat - damping * qd
+        return np.clip(tau, -ROBOT.effort_limit, ROBOT.effort_limit)[order]
+
+    for _ in range(5):
+        drive.step(t, *motion(t))
+        t += 0.01
+    assert node.supervisor.state.value == "tracking"
+    # the feature leaves the image: hold at once, gravity compensation plus damping
+    q, qd, _ = motion(t)
+    command = drive.step(t, q, qd, [700.0, 200.0])
+    assert node.supervisor.state.value == "hold"
+    np.testing.assert_allclose(command.effort, hold_torque(q, qd), atol=1e-12)
+    phi = node.controller.phi_hat.copy()
+    x_hat = node.controller.x_hat.copy()
+    for _ in range(3):
+        t += 0.01
+        q, qd, _ = motion(t)
+        command = drive.step(t, q, qd, [700.0, 200.0])
+        np.testing.assert_allclose(command.effort, hold_torque(q, qd), atol=1e-12)
+    np.testing.assert_array_equal(node.controller.phi_hat, phi)  # adaptation frozen
+    np.testing.assert_array_equal(node.controller.x_hat, x_hat)  # observer frozen
+    t += 0.01
+    drive.step(t, *motion(t))
+    assert node.supervisor.state.value == "tracking"
+    assert "hold -> tracking: inputs fresh" in peer.events() or spin_until(
+        executor, lambda: "hold -> tracking: inputs fresh" in peer.events(), 2.0
+    )
+
+    # a non-finite core result: fault, hold torque (never NaN), tracking again after 0.05 s
+    def broken(*args, **kwargs):
+        raise FloatingPointError("controller produced a non-finite torque")
+
+    monkeypatch.setattr(node.controller, "step", broken)
+    t += 0.01
+    q, qd, y = motion(t)
+    command = drive.step(t, q, qd, y)
+    assert node.supervisor.state.value == "fault"
+    assert np.all(np.isfinite(command.effort))
+    np.testing.assert_allclose(command.effort, hold_torque(q, qd), atol=1e-12)
+    monkeypatch.undo()
+    states = []
+    for _ in range(8):
+        t += 0.01
+        drive.step(t, *motion(t))
+        states.append(node.supervisor.state.value)
+    assert states[:3] == ["fault"] * 3 and states[-1] == "tracking"
+    assert node.counts["faults"] == 1
+    assert spin_until(
+        executor, lambda: any(e.startswith("tracking -> fault") for e in peer.events()), 2.0
+    )
+    assert any(s.level == bytes([2]) for s in peer.statuses())  # ERROR while in fault
+
+
+@pytest.mark.timeout(60)
+def test_timer_mode_rate_hold_on_lost_target_and_stale_joints_and_recovery(context) -> None:
+    """Wall time, 50 Hz timer: the inputs come and go; the states follow."""
+    rate = 50.0
+    node, peer, executor = start(
+        context,
+        rate_hz=rate,
+        feature_timeout=0.1,
+        joint_state_timeout=0.1,
+        intrinsics=[2182.0, 2186.0, 340.0, 199.0],
+        image_size=[640.0, 400.0],
+        use_camera_info=False,
+        diagnostics_period=0.2,
+        hold_damping=0.0,
+    )
+    q, qd = Q0, np.zeros(3)
+    y = CAMERA.principal_point + np.array([3.0, -2.0])
+
+    def feed(seconds: float, joints: bool, features: bool) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            now = node.get_clock().now().nanoseconds * 1e-9
+            if joints:
+                peer.send_joints(now, q, qd)
+            if features:
+                peer.send_feature(now, y)
+            spin_until(executor, lambda: False, 0.01)
+
+    feed(1.0, True, True)
+    assert node.supervisor.state.value == "tracking"
+    stamps = np.array([ns(e) for e in peer.efforts]) * 1e-9
+    assert len(stamps) >= 0.5 * rate * 1.0  # at the rate (generously: 2 busy cores)
+    assert np.median(np.diff(stamps)) == pytest.approx(1 / rate, rel=0.2)
+
+    feed(0.4, True, False)  # the target is lost
+    assert node.supervisor.state.value == "hold"
+    assert "target lost" in node.supervisor.reason
+    n = len(peer.efforts)
+    feed(0.1, True, False)
+    assert len(peer.efforts) > n  # still commanding while holding
+    gravity = ROBOT.gravity_regressor(q) @ node.controller.phi_hat
+    np.testing.assert_allclose(peer.efforts[-1].effort, gravity, atol=1e-12)
+
+    feed(0.3, True, True)
+    assert node.supervisor.state.value == "tracking"
+    feed(0.4, False, True)  # joint states stop
+    assert node.supervisor.state.value == "hold"
+    assert "joint states stale" in node.supervisor.reason
+    n = len(peer.efforts)
+    feed(0.1, False, True)
+    assert len(peer.efforts) > n
+    feed(0.3, True, True)
+    assert node.supervisor.state.value == "tracking"
+    assert spin_until(executor, lambda: len(peer.events()) >= 5, 2.0)
+    events = [e.split(":")[0] for e in peer.events()]
+    assert events == [
+        "waiting -> tracking",
+        "tracking -> hold",
+        "hold -> tracking",
+        "tracking -> hold",
+        "hold -> tracking",
+    ]
+    assert all(np.all(np.isfinite(e.effort)) for e in peer.efforts)
+
+
+def test_runtime_parameter_changes_are_validated(context) -> None:
+    node = ControllerNode(context=context)
+    try:
+        for name, value, words in (
+            ("K1", -1.0, "'K1'"),
+            ("K1", [1.0, 2.0], "'K1'"),
+            ("lam", [1.0, 2.0, 3.0], "'lam'"),
+            ("accel_weight", 2.0, "accel_weight"),
+            ("controller_type", "no_observer", "read-only"),
+            ("joints", ["joint1"], "read-only"),
+        ):
+            result = node.set_parameters([Parameter(name, value=value)])[0]
+            assert not result.successful and words in result.reason, (name, result.reason)
+        assert node.controller.gains == Gains()
+        assert node.set_parameters([Parameter("K2", value=[1e-7, 2e-7])])[0].successful
+        assert node.controller.gains.K2 == (1e-7, 2e-7)
+        assert node.set_parameters([Parameter("y_d", value=[300.0, 210.0])])[0].successful
+        np.testing.assert_array_equal(node.controller.y_d, [300.0, 210.0])
+        assert node.set_parameters([Parameter("feature_timeout", value=0.5)])[0].successful
+        assert node.supervisor.limits.feature_timeout == 0.5
+    finally:
+        node.destroy_node()
+
+
+@pytest.mark.parametrize(
+    ("params", "name"),
+    [
+        (dict(K1=-1.0), "K1"),
+        (dict(K3=[0.1, 0.2]), "K3"),
+        (dict(joints=["joint1", "wrist"]), "joints"),
+        (dict(joints=["joint1", "joint1"]), "joints"),
+        (dict(camera_frame="tool0"), "camera_frame"),
+        (dict(urdf_path="/nonexistent/arm.urdf"), "urdf_path"),
+        (dict(robot_description="<robot name='x'><link"), "robot_description"),
+        (dict(phi0=[1.0, 2.0]), "phi0"),
+        (dict(torque_limit=[1.0, 1.0]), "torque_limit"),
+        (dict(hand_eye=[2.0] * 16), "hand_eye"),
+        (dict(use_camera_info=False), "intrinsics"),
+        (dict(controller_type="pid"), "controller_type"),
+        (dict(rate_degree=3), "rate_degree"),
+        (dict(gain_typo=1.0), "gain_typo"),
+    ],
+)
+def test_bad_parameters_are_refused_naming_them(context, params: dict, name: str) -> None:
+    overrides = [Parameter(k, value=v) for k, v in params.items()]
+    with pytest.raises(ParameterError, match=f"'{name}'"):
+        ControllerNode(context=context, parameter_overrides=overrides)
+
+
+@pytest.mark.parametrize("config", ["controller.yaml", "paper.yaml"])
+def test_shipped_parameter_files_load(config: str) -> None:
+    ctx = rclpy.Context()
+    rclpy.init(args=["--ros-args", "--params-file", str(config_path(config))], context=ctx)
+    try:
+        node = ControllerNode(context=ctx)
+        assert node.get_parameter("K1").value is not None
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+@pytest.mark.timeout(60)
+def test_the_node_process_refuses_a_bad_parameter_file(processes, tmp_path) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("controller:\n  ros__parameters:\n    lam: 20.0\n    K4: -5.0\n")
+    proc = processes.node("controller", "--params-file", str(bad))
+    assert proc.wait(30) == 2
+    lines = [line for line in processes.log(proc).splitlines() if line.startswith("error:")]
+    assert len(lines) == 1 and "parameter 'K4'" in lines[0], processes.log(proc)
