@@ -12,8 +12,9 @@ Time modes (``time_mode``):
   publishes /clock t_k, then joint states, camera (every camera period), camera info and
   ground truth, all stamped t_k, and waits for the effort command stamped t_k (the stamp of
   the joint state the controller used; a Float64MultiArray, which has no stamp, answers
-  whatever period is waiting). The command is held over [t_k, t_k+1) (physics substeps) and
-  the next period follows from the subscription callback, so nothing blocks the executor.
+  whatever period is waiting, unless stamped JointState commands come too). The command is
+  held over [t_k, t_k+1) (physics substeps) and the next period follows from the
+  subscription callback, so nothing blocks the executor.
   If no answer comes within ``lockstep_timeout`` wall seconds, zero torque is applied with a
   warning. Before period 0 the bridge waits (up to ``startup_timeout``) until a command
   publisher and a joint-state subscriber are connected.
@@ -239,6 +240,7 @@ class SimBridge(Node):
         self.k = 0  # control periods done
         self.awaiting: TimeMsg | None = None  # lockstep: stamp of the period waiting for a command
         self.latest: tuple[np.ndarray, float] | None = None  # command, wall receive time
+        self.stamped_commands = False  # a JointState command came: arrays no longer answer
         self.camera_info = self._camera_info()
 
         self.pub_clock = self.create_publisher(ClockMsg, topics.CLOCK, 10)
@@ -280,17 +282,21 @@ class SimBridge(Node):
         self.paused = changed["paused"]
         self.get_logger().info(f"paused: {self.paused}")
         if self.lockstep:
-            if self.paused:
+            if self.startup is not None:
+                pass  # the period loop starts once the peers are connected
+            elif self.paused:
                 self.deadline.cancel()
                 self.awaiting = None
                 self.ticker.reset()
-            elif self.startup is None:
+            else:
                 self.ticker.cancel()
                 self._begin_period()
         return None
 
     def _on_joint_command(self, msg: JointState) -> None:
         tau = efforts_from_joint_state(msg, self.world.joint_names)
+        if not isinstance(tau, str):
+            self.stamped_commands = True
         self._on_command(tau, msg.header.stamp)
 
     def _on_array_command(self, msg: Float64MultiArray) -> None:
@@ -305,6 +311,8 @@ class SimBridge(Node):
         self.latest = (tau, time.monotonic())
         if not self.lockstep or self.awaiting is None:
             return
+        if stamp is None and self.stamped_commands:
+            return  # a controller sending both: the stamped command answers the period
         if stamp is not None and stamp != self.awaiting:
             self.get_logger().warning(
                 f"effort command stamped {stamp.sec}.{stamp.nanosec:09d} while waiting for "

@@ -191,7 +191,6 @@ class ImageEffects:
         noise_seed, drop_seed = np.random.SeedSequence(seed).spawn(2)
         self._rng = np.random.default_rng(noise_seed)
         self._drop_rng = np.random.default_rng(drop_seed)
-        self.sigma = sigma
         self.drop = drop
         self._noise = (
             np.rint(self._rng.normal(0.0, sigma, size=(self.BANK, *shape))).astype(np.int16)

@@ -92,8 +92,6 @@ class Arm:
         self.armature = np.asarray(model.model.armature)[order]
         self.friction = np.asarray(model.friction)[order]
         self.effort_limit = np.array([i[10] if i[10] > 0 else np.inf for i in moving])
-        self.lower = np.array([i[8] for i in moving])
-        self.upper = np.array([i[9] for i in moving])
         self.dt = dt
         # separate calls: with activationState in the same call, jointDamping is ignored
         client.changeDynamics(
@@ -223,10 +221,6 @@ class World:
     @property
     def joint_names(self) -> list[str]:
         return self.arm.joint_names
-
-    @property
-    def effort_limit(self) -> np.ndarray:
-        return self.arm.effort_limit
 
     @property
     def base_frame(self) -> str:

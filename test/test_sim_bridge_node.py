@@ -36,8 +36,8 @@ NAMES = ["joint1", "joint2", "joint3"]
 class Probe:
     """In-process rclpy node in the bridge's domain: records what it publishes, answers it.
 
-    ``answer(msg)`` returns the commands to send for a joint state (default: zero effort
-    stamped with the joint state's stamp), or None for none.
+    ``answer(msg)`` returns the commands (JointState or Float64MultiArray) to send for a joint
+    state, or None for none.
     """
 
     def __init__(self, domain_id: int, answer=None) -> None:
@@ -64,7 +64,8 @@ class Probe:
             self.got[topic].append(msg)
             if topic == topics.JOINT_STATES and self.answer is not None:
                 for command in self.answer(msg) or []:
-                    self.cmd.publish(command)
+                    is_array = isinstance(command, Float64MultiArray)
+                    (self.array if is_array else self.cmd).publish(command)
 
         return record
 
@@ -99,8 +100,9 @@ def command(stamp, efforts, names=NAMES) -> JointState:
     return msg
 
 
-def lockstep_answer(msg: JointState) -> list[JointState]:
-    """Zero effort, except: bad commands first at t = 0.10 s, an over-limit one at 0.20 s."""
+def lockstep_answer(msg: JointState) -> list:
+    """Zero effort, except: bad commands first at t = 0.10 s, an over-limit one at 0.20 s,
+    an unstamped array before the stamped command at 0.30 s."""
     k = round(seconds(msg.header.stamp) / 0.01)
     stamp = msg.header.stamp
     if k == 10:
@@ -112,6 +114,8 @@ def lockstep_answer(msg: JointState) -> list[JointState]:
         ]
     if k == 20:  # names in another order; joint1's 5 N m is clipped to its 1 N m limit
         return [command(stamp, [0.0, 0.0, 5.0], ["joint3", "joint2", "joint1"])]
+    if k == 30:  # with stamped commands coming, an array does not answer the period
+        return [Float64MultiArray(data=[0.5, 0.0, 0.0]), command(stamp, [0, 0, 0])]
     return [command(stamp, [0, 0, 0])]
 
 
@@ -145,6 +149,7 @@ def test_lockstep_publishes_every_topic_each_period_and_rejects_bad_commands(
     assert list(states[0].position) == pytest.approx([0.05, 0.0, 0.0])
     assert list(states[21].effort) == [1.0, 0.0, 0.0]  # the command of t = 0.20 s, clipped
     assert list(states[11].effort) == [0.0, 0.0, 0.0]  # the bad ones at 0.10 s were dropped
+    assert list(states[31].effort) == [0.0, 0.0, 0.0]  # the stamped command, not the array
     assert np.all(np.isfinite([m.position for m in states]))
     assert "rejected" in log and "elbow" in log
 
