@@ -22,3 +22,14 @@ controller:
     rate_estimator: ego_motion
     rate_window: 0.1
     rate_degree: 2
+    ibvs_kv: 30.0                     # kinematic_ibvs baseline only
+    # --- node only (vtrack simulate ignores these) ---
+    feature_timeout: 0.2              # s: hold when the newest feature is older (target lost)
+    joint_state_timeout: 0.1          # s: hold when the newest joint state is older
+    stamp_tolerance: 0.05             # s: a feature stamp may be this far ahead of the clock
+    fault_retry: 1.0                  # s in fault (non-finite core result) before retrying; 0: stay
+    hold_damping: 0.2                 # N m s/rad: hold = gravity compensation - damping * qd
+    publish_ros2_control: false       # also Float64MultiArray on /effort_controller/commands
+    sync_inputs: false                # true: step on each joint state (the bridge's lockstep)
+    sync_wait: 0.05                   # wall s to wait for the feature of a joint state's stamp
+    diagnostics_period: 1.0           # s
