@@ -78,15 +78,19 @@ class Probe:
         self.spin_until(lambda: proc.poll() is not None, timeout)
         self.spin_until(lambda: False, 0.3)  # what was still in flight
 
-    def set_paused(self, value: bool) -> bool:
+    def set_parameter(self, name: str, value: ParameterValue) -> bool:
         client = self.node.create_client(SetParameters, "/sim_bridge/set_parameters")
         assert client.wait_for_service(timeout_sec=10.0)
-        value_msg = ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=value)
         future = client.call_async(
-            SetParameters.Request(parameters=[Parameter(name="paused", value=value_msg)])
+            SetParameters.Request(parameters=[Parameter(name=name, value=value)])
         )
         self.spin_until(future.done, 10.0)
         return future.result().results[0].successful
+
+    def set_paused(self, value: bool) -> bool:
+        return self.set_parameter(
+            "paused", ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=value)
+        )
 
     def close(self) -> None:
         self.executor.shutdown()
@@ -203,6 +207,8 @@ def test_pause_withholds_joint_states_but_keeps_the_clock(processes, probe_facto
     probe = probe_factory(lambda m: [command(m.header.stamp, [0, 0, 0])])
     proc = processes.node("sim_bridge", *FAST, "-p", "duration:=1.0")
     probe.spin_until(lambda: len(probe.got[topics.JOINT_STATES]) >= 20, 30.0)
+    duration = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=5.0)
+    assert not probe.set_parameter("duration", duration)  # only `paused` changes at run time
     assert probe.set_paused(True)
     n_states, n_clock = len(probe.got[topics.JOINT_STATES]), len(probe.got[topics.CLOCK])
     probe.spin_until(lambda: len(probe.got[topics.CLOCK]) >= n_clock + 20, 10.0)
