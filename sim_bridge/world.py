@@ -79,7 +79,7 @@ class WorldConfig:
 class Arm:
     """The URDF's arm in a Bullet client, with motor armature and viscous friction (see top)."""
 
-    def __init__(self, client: BulletClient, model: RobotModel, urdf: str, dt: float) -> None:
+    def __init__(self, client: BulletClient, model: RobotModel, urdf: str) -> None:
         self.client = client
         self.body = client.loadURDF(
             urdf, useFixedBase=True, flags=pybullet.URDF_USE_INERTIA_FROM_FILE
@@ -92,7 +92,6 @@ class Arm:
         self.armature = np.asarray(model.model.armature)[order]
         self.friction = np.asarray(model.friction)[order]
         self.effort_limit = np.array([i[10] if i[10] > 0 else np.inf for i in moving])
-        self.dt = dt
         # separate calls: with activationState in the same call, jointDamping is ignored
         client.changeDynamics(
             self.body, -1, activationState=pybullet.ACTIVATION_STATE_DISABLE_SLEEPING
@@ -183,15 +182,15 @@ class World:
         self.model = RobotModel.from_urdf(cfg.urdf, cfg.camera_frame)
         self.camera = Camera.from_intrinsics(*cfg.intrinsics, *cfg.resolution)
         self.trajectory = make_trajectory(cfg.trajectory)
+        q0 = np.asarray(cfg.q0, dtype=float)
+        if q0.shape != (self.model.n,):
+            raise ValueError(f"q0 needs {self.model.n} joint angles, got {len(q0)}")
         self.client = BulletClient(connection_mode=pybullet.DIRECT)
         c = self.client
         c.setGravity(0.0, 0.0, -9.81)
         c.setTimeStep(self.dt)
         c.setPhysicsEngineParameter(numSubSteps=0, deterministicOverlappingPairs=1)
-        self.arm = Arm(c, self.model, cfg.urdf, self.dt)
-        q0 = np.asarray(cfg.q0, dtype=float)
-        if q0.shape != (len(self.arm.joints),):
-            raise ValueError(f"q0 needs {len(self.arm.joints)} joint angles, got {len(q0)}")
+        self.arm = Arm(c, self.model, cfg.urdf)
         self.arm.reset(q0)
         self._pin_order = [self.arm.joint_names.index(n) for n in self.model.joint_names]
         self._target = _build_scene(c, cfg.target_radius, cfg.target_rgb)
@@ -224,7 +223,7 @@ class World:
 
     @property
     def base_frame(self) -> str:
-        """Name of the URDF's root link, the frame of joint-space poses and the target."""
+        """Name of the URDF's root link: the frame of camera poses and target positions."""
         return self.client.getBodyInfo(self.arm.body)[0].decode()
 
     @property
