@@ -27,6 +27,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from vtrack_ros import topics as vtopics
 from vtrack_ros.analysis.bag import BagError, load
 from vtrack_ros.analysis.recover import main as recover_main
 from vtrack_ros.analysis.recover import recover
@@ -315,3 +316,33 @@ def test_recover_keeps_every_flushed_chunk(tmp_path: Path) -> None:
     with AnyReader([tmp_path / "bag_recovered"]) as reader:
         values = [reader.deserialize(raw, msgtype).data[0] for _, _, raw in reader.messages()]
     assert values == list(range(100))
+
+
+@pytest.mark.timeout(60)
+def test_known_topics_are_subscribed_before_they_are_published(
+    processes, node: Node, tmp_path: Path
+) -> None:
+    bag = tmp_path / "bag"
+    rec = processes.node("recorder", "-p", f"output:={bag}", "-p", "diagnostics_period:=0.1")
+    _wait(
+        lambda: node.get_subscriptions_info_by_topic(vtopics.JOINT_STATES),
+        what="the recorder's subscription to a topic nobody publishes yet",
+    )
+    joints = node.create_publisher(JointState, vtopics.JOINT_STATES, 10)
+    sensor = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+    feature = node.create_publisher(PointStamped, vtopics.FEATURE, sensor)
+    _ready(node, {vtopics.JOINT_STATES: joints, vtopics.FEATURE: feature})
+    for i in range(N):
+        joints.publish(_message(JointState, i))
+        feature.publish(_message(PointStamped, i))
+        time.sleep(0.001)
+    assert joints.wait_for_all_acked(Duration(seconds=10))
+    assert processes.stop(rec, signal.SIGINT) == 0, processes.log(rec)
+    with AnyReader([bag]) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        qos = {c.topic: c.ext.offered_qos_profiles[0].reliability.name for c in reader.connections}
+    assert counts[vtopics.JOINT_STATES] == N
+    assert 0 < counts[vtopics.FEATURE] <= N  # remade best effort: a reliable one would get none
+    assert qos[vtopics.JOINT_STATES] == "RELIABLE" and qos[vtopics.FEATURE] == "BEST_EFFORT"
+    # silent topics are not in the bag; /diagnostics is, with the recorder's own
+    assert set(counts) == {vtopics.JOINT_STATES, vtopics.FEATURE, vtopics.DIAGNOSTICS}

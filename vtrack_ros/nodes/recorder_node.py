@@ -10,8 +10,12 @@ so Jazzy's ``ros2 bag info`` / ``ros2 bag play`` can read it.
   belong to a second node that is never spun: every ``drain_period`` s one timer takes all
   queued messages (measured, 12 topics at 100 Hz: 4 % of a core, against 20 % with one
   executor callback per message).
-- Topics that appear later are found by polling the graph every ``poll_period`` s; a topic is
-  subscribed once it has a publisher (whose type and QoS decide the subscription's).
+- The package's topics (:data:`KNOWN_TYPES`) are subscribed at start, before their publishers
+  exist, so their first messages are not lost to the recorder's discovery; other topics are
+  found by polling the graph every ``poll_period`` s and subscribed once they have a publisher
+  (whose type and QoS decide the subscription's). An early subscription that has received
+  nothing is remade to suit its publishers (best effort, transient local). A topic's bag
+  connection (type definition, the publishers' offered QoS) is made at its first message.
   Polling, flushing and diagnostics run on the steady clock, so they go on while a sim-time
   clock stands still (a lockstep bridge waiting).
 - ``/diagnostics`` every ``diagnostics_period`` s: per topic the messages recorded (key
@@ -37,6 +41,7 @@ from __future__ import annotations
 import importlib
 import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -75,6 +80,28 @@ PARAMS = (
     Param("flush_period", 1.0, "period of writing to disk [s]", min=0.0, exclusive_min=True),
     Param("diagnostics_period", 1.0, "period of /diagnostics with counts [s]; 0: off", min=0.0),
 )
+
+
+KNOWN_TYPES = {
+    topics.JOINT_STATES: "sensor_msgs/msg/JointState",
+    topics.IMAGE: "sensor_msgs/msg/Image",
+    topics.CAMERA_INFO: "sensor_msgs/msg/CameraInfo",
+    topics.FEATURE: "geometry_msgs/msg/PointStamped",
+    topics.DEBUG_IMAGE: "sensor_msgs/msg/Image",
+    topics.EFFORT_COMMAND: "sensor_msgs/msg/JointState",
+    topics.EFFORT_CONTROLLER: "std_msgs/msg/Float64MultiArray",
+    topics.IMAGE_ERROR: "geometry_msgs/msg/Vector3Stamped",
+    topics.S_Y: "geometry_msgs/msg/Vector3Stamped",
+    topics.XI: "geometry_msgs/msg/Vector3Stamped",
+    topics.Z_HAT: "geometry_msgs/msg/Vector3Stamped",
+    topics.OBJECT_ESTIMATE: "geometry_msgs/msg/PointStamped",
+    topics.PHI_HAT: "std_msgs/msg/Float64MultiArray",
+    topics.TIMING: "geometry_msgs/msg/Vector3Stamped",
+    topics.DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
+    topics.GROUND_TRUTH: "geometry_msgs/msg/PointStamped",
+    topics.CLOCK: "rosgraph_msgs/msg/Clock",
+}
+"""Types of the package's topics (see :mod:`vtrack_ros.topics`): subscribed at start."""
 
 
 def to_bag_qos(qos: QoSProfile) -> Qos:
@@ -130,6 +157,18 @@ def flush(writer: Writer) -> None:
         storage.conn.commit()
 
 
+@dataclass
+class Recorded:
+    """One recorded topic: its subscription and, from its first message on, its connection."""
+
+    msgtype: str
+    sub: Subscription
+    qos: QoSProfile
+    publishers: list = field(default_factory=list)  # last seen (TopicEndpointInfo)
+    conn: Connection | None = None
+    count: int = 0
+
+
 class Recorder(Node):
     """Records ``topics`` into the bag ``output``; closes it in :meth:`destroy_node`."""
 
@@ -146,8 +185,7 @@ class Recorder(Node):
         self.writer.open()
         self.wanted = list(dict.fromkeys(self.p["topics"]))
         self.skipped: set[str] = set()
-        self.subs: dict[str, tuple[Subscription, Connection]] = {}
-        self.counts: dict[str, int] = {}
+        self.topics: dict[str, Recorded] = {}
         # holds the subscriptions; never spun, so no executor callback per message
         self.io = Node(
             f"{self.get_name()}_io",
@@ -156,6 +194,9 @@ class Recorder(Node):
             start_parameter_services=False,
             enable_rosout=False,
         )
+        for topic in self.wanted:  # known types: subscribed before their publishers exist
+            if topic in KNOWN_TYPES:
+                self.subscribe(topic, KNOWN_TYPES[topic], [])
         # wall-clock timers: discovery and disk writes go on while a sim-time clock stands still
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(self.p["drain_period"], self.drain, clock=steady)
@@ -168,77 +209,103 @@ class Recorder(Node):
         self.get_logger().info(f"recording {len(self.wanted)} topics into {self.path}")
 
     def discover(self) -> None:
-        """Subscribe to every wanted topic that has got a publisher."""
-        for topic in self.wanted:
-            if topic in self.subs or topic in self.skipped:
-                continue
-            publishers = self.get_publishers_info_by_topic(topic)
-            if publishers:
-                self.subscribe(topic, publishers)
+        """Subscribe to wanted topics that have got a publisher; adapt untouched subscriptions.
 
-    def subscribe(self, topic: str, publishers: list) -> None:
-        msgtype = publishers[0].topic_type
-        same = [p for p in publishers if p.topic_type == msgtype]
-        if len(same) < len(publishers):
-            self.get_logger().warning(f"{topic}: several types published, recording {msgtype}")
+        A subscription made before its publishers existed (reliable, volatile) is made again
+        to suit them (best effort, transient local, another type) as long as it has received
+        nothing, so that nothing is recorded twice.
+        """
+        self.drain()
+        for topic in self.wanted:
+            publishers = [] if topic in self.skipped else self.get_publishers_info_by_topic(topic)
+            if not publishers:
+                continue
+            rec = self.topics.get(topic)
+            if rec is None:
+                self.subscribe(topic, publishers[0].topic_type, publishers)
+                continue
+            rec.publishers = publishers
+            if rec.count == 0:
+                same = [p for p in publishers if p.topic_type == rec.msgtype] or publishers
+                qos = subscription_qos([p.qos_profile for p in same], self.p["queue_depth"])
+                if same[0].topic_type != rec.msgtype or (qos.reliability, qos.durability) != (
+                    rec.qos.reliability,
+                    rec.qos.durability,
+                ):
+                    self.io.destroy_subscription(rec.sub)
+                    del self.topics[topic]
+                    self.subscribe(topic, same[0].topic_type, same)
+
+    def subscribe(self, topic: str, msgtype: str, publishers: list) -> None:
         try:
             cls = message_class(msgtype)
-            msgdef, _ = self.typestore.generate_msgdef(msgtype, ros_version=2)
-            rihs01 = self.typestore.hash_rihs01(msgtype)
+            self.typestore.generate_msgdef(msgtype, ros_version=2)
         except Exception as exc:  # unknown to the Jazzy typestore or not importable
             self.get_logger().error(f"{topic}: cannot record type {msgtype}: {exc}")
             self.skipped.add(topic)
             return
-        offered_hash = str(getattr(same[0], "topic_type_hash", "") or "")
-        if offered_hash.startswith("RIHS01_") and offered_hash != rihs01:
-            self.get_logger().warning(
-                f"{topic}: publisher's type hash {offered_hash} differs from Jazzy's {rihs01}"
-            )
-        offered = [p.qos_profile for p in same]
-        conn = self.writer.add_connection(
+        offered = [p.qos_profile for p in publishers if p.topic_type == msgtype]
+        qos = subscription_qos(offered, self.p["queue_depth"])
+        sub = self.io.create_subscription(cls, topic, lambda _: None, qos, raw=True)
+        self.topics[topic] = Recorded(msgtype, sub, qos, publishers)
+
+    def connect(self, topic: str, rec: Recorded) -> Connection:
+        """The bag connection of a topic, at its first message: type definition, the offered
+        QoS of its publishers as last seen (no graph query: the context may be shut down)."""
+        msgtype = rec.msgtype
+        if self.context.ok():
+            rec.publishers = self.get_publishers_info_by_topic(topic)
+        publishers = [p for p in rec.publishers if p.topic_type == msgtype]
+        if len({p.topic_type for p in rec.publishers}) > 1:
+            self.get_logger().warning(f"{topic}: several types published, recording {msgtype}")
+        msgdef, _ = self.typestore.generate_msgdef(msgtype, ros_version=2)
+        rihs01 = self.typestore.hash_rihs01(msgtype)
+        for p in publishers:
+            offered_hash = str(getattr(p, "topic_type_hash", "") or "")
+            if offered_hash.startswith("RIHS01_") and offered_hash != rihs01:
+                self.get_logger().warning(
+                    f"{topic}: publisher's type hash {offered_hash} differs from Jazzy's {rihs01}"
+                )
+        self.get_logger().info(f"recording {topic} [{msgtype}]")
+        return self.writer.add_connection(
             topic,
             msgtype,
             msgdef=msgdef,
             rihs01=rihs01,
-            offered_qos_profiles=[to_bag_qos(q) for q in offered],
+            offered_qos_profiles=[to_bag_qos(p.qos_profile) for p in publishers],
         )
-        self.counts[topic] = 0
-        qos = subscription_qos(offered, self.p["queue_depth"])
-        sub = self.io.create_subscription(cls, topic, lambda _: None, qos, raw=True)
-        self.subs[topic] = (sub, conn)
-        self.get_logger().info(f"recording {topic} [{msgtype}]")
 
     def drain(self) -> None:
         """Write every message the subscriptions hold, stamped with the clock now."""
         now = self.get_clock().now().nanoseconds
-        for topic, (sub, conn) in self.subs.items():
-            with sub.handle:  # rclpy's own way of taking a message (executors.py)
-                while (taken := sub.handle.take_message(sub.msg_type, True)) is not None:
-                    self.writer.write(conn, now, taken[0])
-                    self.counts[topic] += 1
-
-    def missing(self) -> list[str]:
-        return [t for t in self.wanted if t not in self.subs]
+        for topic, rec in self.topics.items():
+            with rec.sub.handle:  # rclpy's own way of taking a message (executors.py)
+                while (taken := rec.sub.handle.take_message(rec.sub.msg_type, True)) is not None:
+                    if rec.conn is None:
+                        rec.conn = self.connect(topic, rec)
+                    self.writer.write(rec.conn, now, taken[0])
+                    rec.count += 1
 
     def publish_diagnostics(self) -> None:
         """Messages per topic, and ``TOPIC publishers``: how many this recorder has matched."""
         values: dict[str, int] = {}
         for t in self.wanted:
-            values[t] = self.counts.get(t, 0)
-            values[f"{t} publishers"] = (
-                self.subs[t][0].get_publisher_count() if t in self.subs else 0
-            )
-        missing = self.missing()
-        message = f"{sum(self.counts.values())} messages on {len(self.subs)} topics"
-        if missing:
-            message += f"; {len(missing)} topics not seen yet"
+            rec = self.topics.get(t)
+            values[t] = rec.count if rec else 0
+            values[f"{t} publishers"] = rec.sub.get_publisher_count() if rec else 0
+        total = sum(rec.count for rec in self.topics.values())
+        silent = sum(1 for t in self.wanted if values[t] == 0)
+        message = f"{total} messages on {len(self.wanted) - silent} topics"
+        if silent:
+            message += f"; {silent} topics without messages yet"
         self.diag_pub.publish(diagnostic(self, WARN if self.skipped else OK, message, values))
 
     def destroy_node(self) -> None:
         if self.writer.storage is not None:
             self.drain()
             self.writer.close()
-            lines = [f"  {t}: {self.counts.get(t, 0)}" for t in self.wanted]
+            counts = {t: rec.count for t, rec in self.topics.items()}
+            lines = [f"  {t}: {counts.get(t, 0)}" for t in self.wanted]
             report = f"bag {self.path} closed; messages per topic:\n" + "\n".join(lines)
             # after a signal the context is shut down and /rosout can no longer be published
             if self.context.ok():
