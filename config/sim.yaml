@@ -39,7 +39,7 @@ sim_bridge:
     image:
       noise_sigma: 0.0                # grey levels
       motion_blur: false
-      exposure: 0.005                 # s, with motion blur
+      exposure: 0.004                 # s, with motion blur (5 views over it)
       drop_probability: 0.0
       latency_frames: 0
       seed: 0

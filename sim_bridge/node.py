@@ -47,7 +47,8 @@ from std_msgs.msg import Float64MultiArray
 
 from sim_bridge.world import RENDERERS, ImageOptions, World, WorldConfig
 from vtrack_ros import topics
-from vtrack_ros.core.trajectories import KINDS, TrajectorySpec
+from vtrack_ros.core.robot import ModelError
+from vtrack_ros.core.trajectories import KINDS, TrajectorySpec, make_trajectory
 from vtrack_ros.nodes.params import Param, ParameterError, declare, watch
 from vtrack_ros.nodes.runtime import run
 from vtrack_ros.paths import config_path
@@ -130,7 +131,7 @@ SPECS = (
     ),
     Param("image.noise_sigma", 0.0, "Gaussian image noise [grey levels]", 0.0, 100.0),
     Param("image.motion_blur", False, "average views across the exposure"),
-    Param("image.exposure", 0.005, "exposure time with motion blur [s]", 0.0, 1.0),
+    Param("image.exposure", 0.004, "exposure time with motion blur [s]", 0.0, 1.0),
     Param("image.drop_probability", 0.0, "probability that a frame is lost", 0.0, 1.0),
     Param("image.latency_frames", 0, "frames of camera latency", 0, 100),
     Param("image.seed", 0, "seed of noise and dropped frames", 0),
@@ -155,6 +156,20 @@ def world_config(p: dict[str, Any]) -> WorldConfig:
         except FileNotFoundError as exc:
             raise ParameterError(f"parameter 'trajectory.csv': {exc}") from None
     plane = p["trajectory.plane"]
+    spec = TrajectorySpec(
+        kind=kind,
+        center=tuple(p["trajectory.center"]),
+        amplitude=p["trajectory.amplitude"],
+        frequency=p["trajectory.frequency"],
+        plane=(tuple(plane[:3]), tuple(plane[3:])),
+        step_period=p["trajectory.step_period"],
+        seed=p["trajectory.seed"],
+        relative=p["trajectory.relative"],
+    )
+    try:
+        make_trajectory(spec)
+    except ValueError as exc:
+        raise ParameterError(f"parameter 'trajectory.csv': {exc}") from None
     try:
         urdf = p["urdf"] or str(config_path("arm3dof.urdf"))
     except FileNotFoundError as exc:
@@ -169,16 +184,7 @@ def world_config(p: dict[str, Any]) -> WorldConfig:
         renderer=p["renderer"],
         target_radius=p["target.radius"],
         target_rgb=tuple(round(v) for v in p["target.rgb"]),
-        trajectory=TrajectorySpec(
-            kind=kind,
-            center=tuple(p["trajectory.center"]),
-            amplitude=p["trajectory.amplitude"],
-            frequency=p["trajectory.frequency"],
-            plane=(tuple(plane[:3]), tuple(plane[3:])),
-            step_period=p["trajectory.step_period"],
-            seed=p["trajectory.seed"],
-            relative=p["trajectory.relative"],
-        ),
+        trajectory=spec,
         image=ImageOptions(
             noise_sigma=p["image.noise_sigma"],
             motion_blur=p["image.motion_blur"],
@@ -227,13 +233,11 @@ class SimBridge(Node):
             )
         try:
             self.world = World(config)
-        except (ValueError, FileNotFoundError) as exc:
-            raise ParameterError(f"parameter 'urdf' or 'trajectory.*': {exc}") from None
-        if len(p["initial_positions"]) != len(self.world.joint_names):
-            raise ParameterError(
-                f"parameter 'initial_positions': {len(self.world.joint_names)} joints "
-                f"{self.world.joint_names}"
-            )
+        except ModelError as exc:
+            name = "camera_frame" if "frame" in str(exc) else "urdf"
+            raise ParameterError(f"parameter '{name}': {exc}") from None
+        except ValueError as exc:  # the trajectory was checked in world_config
+            raise ParameterError(f"parameter 'initial_positions': {exc}") from None
         self.period_ns = round(p["control_period"] * 1e9)
         self.lockstep = p["time_mode"] == "lockstep"
         self.paused = p["paused"]
@@ -257,7 +261,6 @@ class SimBridge(Node):
         watch(self, SPECS, self._on_change)
 
         wall = Clock(clock_type=ClockType.STEADY_TIME)
-        self.wall = wall
         self.ticker = self.create_timer(p["control_period"], self._tick, clock=wall)
         self.deadline = self.create_timer(p["lockstep_timeout"], self._on_deadline, clock=wall)
         self.deadline.cancel()

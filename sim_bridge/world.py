@@ -55,7 +55,7 @@ class ImageOptions:
 
     noise_sigma: float = 0.0  # grey levels
     motion_blur: bool = False
-    exposure: float = 0.005  # s, with motion blur
+    exposure: float = 0.004  # s, with motion blur (5 views 1 ms apart at 1 kHz)
     drop_probability: float = 0.0
     latency_frames: int = 0
     seed: int = 0

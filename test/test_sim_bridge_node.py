@@ -247,7 +247,15 @@ def test_realtime_mode_applies_the_latest_array_command(processes, probe_factory
 
 
 @pytest.mark.timeout(30)
-def test_bad_parameters_exit_2_naming_the_parameter(processes):
-    proc = processes.node("sim_bridge", "-p", "camera_rate:=30.0")
+@pytest.mark.parametrize(
+    ("setting", "named"),
+    [
+        ("camera_rate:=30.0", "camera_rate"),  # not a whole number of 10 ms periods
+        ("initial_positions:=[0.1, 0.2]", "initial_positions"),  # the arm has 3 joints
+        ("trajectory.kind:=csv", "trajectory.csv"),  # no file given
+    ],
+)
+def test_bad_parameters_exit_2_naming_the_parameter(processes, setting, named):
+    proc = processes.node("sim_bridge", "-p", setting)
     assert proc.wait(20) == 2
-    assert "camera_rate" in processes.log(proc)
+    assert f"parameter '{named}'" in processes.log(proc)
