@@ -32,8 +32,8 @@ so Jazzy's ``ros2 bag info`` / ``ros2 bag play`` can read it.
 - Every ``flush_period`` s the open MCAP chunk is closed and written to the OS, so a SIGKILL
   loses at most that much: what is on disk is then a valid MCAP data section (header, schemas,
   channels, chunks with their message indexes) without summary, footer and ``metadata.yaml``;
-  ``mcap recover`` / ``ros2 bag reindex`` rebuild those. With sqlite3 storage a flush commits
-  the transaction.
+  ``python -m vtrack_ros.analysis.recover BAG`` (or ``mcap recover``, ``ros2 bag reindex``)
+  makes it readable again. With sqlite3 storage a flush commits the transaction.
 """
 
 from __future__ import annotations
