@@ -9,7 +9,7 @@ controller:
     joints: [joint1, joint2, joint3]
     camera_frame: camera_optical_frame
     lam: 20.0
-    K1: 1.0
+    K1: 0.5
     K2: 5.0e-8
     K3: 0.0
     boundary: 0.05
@@ -22,6 +22,7 @@ controller:
     rate_estimator: ego_motion
     rate_window: 0.1
     rate_degree: 2
+    max_image_accel: 5000.0
     ibvs_kv: 30.0                     # kinematic_ibvs baseline only
     # --- node only (vtrack simulate ignores these) ---
     feature_timeout: 0.2              # s: hold when the newest feature is older (target lost)

@@ -83,3 +83,15 @@ def test_simulate_command_reports_bad_input_in_one_line(tmp_path, capsys):
     bad.write_text("controller:\n  ros__parameters:\n    K9: 1.0\n")
     assert simulate.main(["--config", str(bad), "--duration", "1"]) == 2
     assert "unknown setting 'K9'" in capsys.readouterr().out
+
+
+def test_the_arm_settles_after_every_step_of_the_target():
+    """4 cm steps (about 190 px) saturate the torque; after each one the error returns to
+    below a pixel (no sustained chatter at the torque limit)."""
+    settings = SimSettings(**{**SIM, "trajectory": TrajectorySpec(kind="steps"), "duration": 20.0})
+    result = simulate.run(settings, GAINS)
+    error = np.linalg.norm(result.dy, axis=1)
+    for t_step in (0.0, 4.0, 8.0, 12.0, 16.0):
+        assert error[round((t_step + 1.5) * 100)] < 1.0, (
+            f"not settled after the step at {t_step} s"
+        )

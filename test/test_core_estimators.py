@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vtrack_ros.core.estimators import EgoMotionRateEstimator, RateEstimator
+from vtrack_ros.core.estimators import EgoMotionRateEstimator, FeatureRates, RateEstimator
 
 
 def test_quadratic_fit_is_exact_on_a_parabola_with_irregular_stamps():
@@ -72,3 +72,13 @@ def test_ego_motion_estimator_compensates_latency_with_the_camera_motion():
             est.add(t, np.array([50.0 * t, 0.0]))  # the newest frame is one period late
         y_hat, _, _ = est.estimate(t, v)
     np.testing.assert_allclose(y_hat, [50.0 * 0.09, 0.0], atol=1e-9)
+
+
+def test_feature_rates_bound_the_acceleration_of_a_jump():
+    rates = FeatureRates("polyfit", window=0.05, degree=2, max_accel=5000.0)
+    for k in range(6):
+        rates.add_feature(0.01 * k, np.array([0.0 if k < 5 else 190.0, 0.0]))
+    _, _, ydd, _ = rates.at(0.05, np.zeros(3), lambda y: np.zeros((2, 3)))
+    assert np.linalg.norm(ydd) == pytest.approx(5000.0)
+    with pytest.raises(ValueError, match="use one of ego_motion, polyfit"):
+        FeatureRates("kalman")

@@ -16,7 +16,6 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("vtrack_ros.demo", "bridge + vision + controller + recorder over ROS 2"),
     "plot": ("vtrack_ros.analysis.plot", "figure in the manner of the paper's Fig. 3 from a bag"),
     "report": ("vtrack_ros.analysis.report", "metrics of a recorded bag"),
-    "bench": ("vtrack_ros.bench", "benchmarks: accuracy table, speed figures"),
 }
 
 NODES: dict[str, str] = {

@@ -48,6 +48,7 @@ class SimSettings:
     rate_estimator: str = "ego_motion"  # or "polyfit"
     rate_window: float = 0.1
     rate_degree: int = 2
+    max_image_accel: float = 5000.0
     seed: int = 0
     settle: float = 10.0
     urdf: str = ""  # default: config/arm3dof.urdf
@@ -96,7 +97,7 @@ def run(settings: SimSettings, gains: Gains, camera: Camera | None = None) -> Si
     plant = Plant(plant_model, np.array(s.q0, dtype=float), s.physics_period)
     target = make_trajectory(s.trajectory)
     rng = np.random.default_rng(s.seed)
-    rates = FeatureRates(s.rate_estimator, s.rate_window, s.rate_degree)
+    rates = FeatureRates(s.rate_estimator, s.rate_window, s.rate_degree, s.max_image_accel)
     dt = s.control_period
     steps = round(s.duration / dt)
     log: dict[str, list] = {k: [] for k in ("t", "dy", "x_hat", "x_true", "phi_hat", "tau", "q")}

@@ -146,13 +146,26 @@ class FeatureRates:
 
     ``kind`` ``ego_motion`` (default) uses :class:`EgoMotionRateEstimator` and needs no q̈;
     ``polyfit`` differentiates the feature samples alone (:class:`RateEstimator`) and q̈
-    from the joint rates by a line fit over the same window.
+    from the joint rates by a line fit over the same window. ``max_accel`` [px/s²] bounds
+    the magnitude of the ÿ estimate (0: no bound): a jump of the target (a step, a
+    re-detection) makes the fit's ÿ spike by orders of magnitude beyond any physical image
+    acceleration, and fed forward through q̈_r at the torque limit that spike can start a
+    sustained joint chatter.
     """
 
-    def __init__(self, kind: str = "ego_motion", window: float = 0.1, degree: int = 2) -> None:
+    def __init__(
+        self,
+        kind: str = "ego_motion",
+        window: float = 0.1,
+        degree: int = 2,
+        max_accel: float = 5000.0,
+    ) -> None:
         if kind not in RATE_ESTIMATORS:
             raise ValueError(f"rate estimator {kind!r}: use one of {', '.join(RATE_ESTIMATORS)}")
+        if max_accel < 0:
+            raise ValueError(f"rate estimator max_accel must be >= 0, got {max_accel}")
         self.kind = kind
+        self.max_accel = max_accel
         self.features: RateEstimator | EgoMotionRateEstimator = (
             EgoMotionRateEstimator(window, degree)
             if kind == "ego_motion"
@@ -184,7 +197,12 @@ class FeatureRates:
             raise ValueError("no feature sample yet")
         if isinstance(self.features, EgoMotionRateEstimator):
             y, yd, ydd = self.features.estimate(t, image_jacobian(latest[1]) @ qd)
-            return y, yd, ydd, np.zeros_like(qd)
-        self.joints.add(t, qd)
-        y, yd, ydd = self.features.estimate(t)
-        return y, yd, ydd, self.joints.estimate(t)[1]
+            qdd = np.zeros_like(qd)
+        else:
+            self.joints.add(t, qd)
+            y, yd, ydd = self.features.estimate(t)
+            qdd = self.joints.estimate(t)[1]
+        norm = float(np.linalg.norm(ydd))
+        if self.max_accel > 0 and norm > self.max_accel:
+            ydd = ydd * (self.max_accel / norm)
+        return y, yd, ydd, qdd

@@ -25,7 +25,7 @@ class Gains:
     """
 
     lam: float | tuple[float, ...] = 20.0
-    K1: float | tuple[float, ...] = 1.0
+    K1: float | tuple[float, ...] = 0.5
     K2: float | tuple[float, ...] = 5.0e-8
     K3: float | tuple[float, ...] = 0.0
     boundary: float = 0.05  # rad/s: boundary layer of sgn(s_q); 0 = the paper's sgn
