@@ -26,7 +26,8 @@ Time modes (``time_mode``):
 Fault injection: the ``paused`` parameter (settable at run time) withholds /joint_states;
 in lockstep the bridge then runs at real-time pace like ``realtime`` (latest command or
 zero torque) but keeps sim time, /clock, camera and ground truth going.
-``duration`` > 0 stops the node (exit 0) after that many sim seconds.
+``duration`` > 0 stops the node after that many sim seconds: it exits 0 half a wall second
+after the last period, so that its messages are delivered.
 """
 
 from __future__ import annotations
@@ -55,6 +56,7 @@ from vtrack_ros.paths import config_path
 
 THROTTLE = 2.0  # s between repeated warnings
 MAX_CATCH_UP = 5  # periods of physics a realtime tick may catch up
+EXIT_GRACE = 0.5  # wall s between the last period of ``duration`` and the exit (delivery)
 
 SPECS = (
     Param("urdf", "", "URDF of the arm; empty: the package's config/arm3dof.urdf"),
@@ -245,6 +247,7 @@ class SimBridge(Node):
         self.awaiting: TimeMsg | None = None  # lockstep: stamp of the period waiting for a command
         self.latest: tuple[np.ndarray, float] | None = None  # command, wall receive time
         self.stamped_commands = False  # a JointState command came: arrays no longer answer
+        self.finished = False  # ``duration`` reached
         self.camera_info = self._camera_info()
 
         self.pub_clock = self.create_publisher(ClockMsg, topics.CLOCK, 10)
@@ -284,7 +287,7 @@ class SimBridge(Node):
             return "only 'paused' can change at run time"
         self.paused = changed["paused"]
         self.get_logger().info(f"paused: {self.paused}")
-        if self.lockstep:
+        if self.lockstep and not self.finished:
             if self.startup is not None:
                 pass  # the period loop starts once the peers are connected
             elif self.paused:
@@ -348,9 +351,9 @@ class SimBridge(Node):
         """Publish period k and wait for its command."""
         stamp = self._sim_stamp()
         self._publish(stamp, clock=True)
-        self._check_duration()
-        self.awaiting = stamp
-        self.deadline.reset()
+        if not self._finished():
+            self.awaiting = stamp
+            self.deadline.reset()
 
     def _on_deadline(self) -> None:
         self.deadline.cancel()
@@ -377,7 +380,7 @@ class SimBridge(Node):
         if self.lockstep:
             self._step(tau)
             self._publish(self._sim_stamp(), clock=True)
-            self._check_duration()
+            self._finished()
             return
         owed = round((time.monotonic() - self.wall_start) / self.world.dt) - self.world.steps
         limit = MAX_CATCH_UP * self.steps_per_period
@@ -392,7 +395,7 @@ class SimBridge(Node):
             self.world.step(tau, owed * self.world.dt)
         self.k += 1
         self._publish(self.get_clock().now().to_msg(), clock=False)
-        self._check_duration()
+        self._finished()
 
     def _fresh_command(self) -> np.ndarray:
         if self.latest is not None:
@@ -407,12 +410,21 @@ class SimBridge(Node):
         self.world.step(tau, self.steps_per_period * self.world.dt)
         self.k += 1
 
-    def _check_duration(self) -> None:
-        """Exit 0 once ``duration`` sim seconds have been published."""
+    def _finished(self) -> bool:
+        """Once ``duration`` sim seconds are published: stop, exit 0 after EXIT_GRACE."""
         duration = self.params["duration"]
-        if duration > 0 and self.world.t >= duration - 1e-9:
-            self.get_logger().info(f"duration {duration:g} s reached at t = {self.world.t:.3f}")
-            raise SystemExit(0)
+        if duration <= 0 or self.world.t < duration - 1e-9:
+            return False
+        self.get_logger().info(f"duration {duration:g} s reached at t = {self.world.t:.3f}")
+        self.finished = True
+        self.ticker.cancel()
+        self.deadline.cancel()
+        self.awaiting = None
+        self.create_timer(EXIT_GRACE, self._exit, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        return True
+
+    def _exit(self) -> None:
+        raise SystemExit(0)
 
     def _sim_stamp(self) -> TimeMsg:
         return Time(nanoseconds=self.k * self.period_ns).to_msg()
