@@ -185,7 +185,7 @@ def test_lockstep_torque_equals_the_core_with_a_gain_change_and_bad_messages(con
     core = TrackingController(
         ROBOT, CAMERA, Gains(), ControllerOptions("paper", ROBOT.effort_limit)
     )
-    rates = FeatureRates("ego_motion", 0.1, 2)
+    rates = FeatureRates("ego_motion", 0.1, 2, 5000.0)
     order = [ROBOT.joint_names.index(j) for j in LOCKSTEP["joints"]]
     expected, got = [], []
     for k in range(40):

@@ -117,6 +117,8 @@ PARAMS = (
     Param("rate_window", 0.1, "window of the rate fit [s]", min=0.0, exclusive_min=True,
           max=10.0, **STRUCTURE),
     Param("rate_degree", 2, "degree of the rate fit", min=1, max=2, **STRUCTURE),
+    Param("max_image_accel", 5000.0, "bound on |ÿ| of the rate fit [px/s²]; 0 = none",
+          min=0.0, **STRUCTURE),
     Param("feature_timeout", 0.2, "hold when the newest feature is older [s]", min=0.0,
           exclusive_min=True),
     Param("joint_state_timeout", 0.1, "hold when the newest joint state is older [s]",
@@ -193,13 +195,16 @@ class ControllerNode(Node):
         fixed = self._camera_from_params(p)
         self.camera_ready = fixed is not None
         self.controller = self._make_controller(fixed or Camera.paper(self._T_ec))
-        self.rates = FeatureRates(p["rate_estimator"], p["rate_window"], p["rate_degree"])
+        self.rates = FeatureRates(
+            p["rate_estimator"], p["rate_window"], p["rate_degree"], p["max_image_accel"]
+        )
         self.supervisor = Supervisor(Limits(**{k: p[k] for k in LIMITS}))
         self._period = 1.0 / p["rate_hz"]
         self._sync = p["sync_inputs"]
 
         self._joint: tuple[np.ndarray, np.ndarray, float] | None = None  # q, qd, arrival
         self._pending: tuple[float, Any] | None = None  # sync: joint state (t, stamp) to answer
+        self._seen = -np.inf  # sync: newest stamp of a feature message (even a dropped one)
         self._outside = False  # the newest feature message was outside the image
         self._last_t: float | None = None  # sample time of the last command
         self._last_track_t: float | None = None  # sample time of the last tracking step
@@ -311,8 +316,7 @@ class ControllerNode(Node):
             return
         t = seconds(msg.header.stamp)
         self._pending = (t, msg.header.stamp)
-        latest = self.rates.latest
-        if latest is not None and latest[0] >= t:
+        if self._seen >= t:
             self._answer_pending()
         else:
             self._sync_timer.reset()
@@ -332,9 +336,10 @@ class ControllerNode(Node):
             self._outside = False
             self.rates.add_feature(t, y)
         # sync: the feature of the pending joint state's stamp (even a bad one) is in
+        if t <= self._now() + self.supervisor.limits.stamp_tolerance:
+            self._seen = max(self._seen, t)
         pending = self._pending
-        future = t > self._now() + self.supervisor.limits.stamp_tolerance
-        if pending is not None and t >= pending[0] and not future:
+        if pending is not None and self._seen >= pending[0]:
             self._answer_pending()
 
     def _on_camera_info(self, msg: CameraInfo) -> None:
@@ -408,6 +413,7 @@ class ControllerNode(Node):
             self.get_logger().warning(f"time went back from {self._last_t:.3f} to {t:.3f} s")
             self.rates.reset()
             self._last_track_t = None
+            self._seen = -np.inf
         latest = self.rates.latest
         transition = self.supervisor.update(
             Inputs(
