@@ -240,6 +240,9 @@ def test_lockstep_outside_the_image_holds_and_a_core_fault_recovers(context, mon
     node, peer, executor = start(context, **LOCKSTEP, fault_retry=0.05, hold_damping=0.3)
     drive = Lockstep(node, peer, executor)
     drive.clock(0.99)
+    peer.info.publish(CameraInfo(width=640, height=400))  # uncalibrated: K all zero
+    assert spin_until(executor, lambda: node.counts["dropped_camera_info"] == 1, 5.0)
+    assert not node.camera_ready
     peer.send_info()
     assert spin_until(executor, lambda: node.camera_ready, 5.0)
     t = 1.0
@@ -402,6 +405,8 @@ def test_runtime_parameter_changes_are_validated(context) -> None:
         (dict(torque_limit=[1.0, 1.0]), "torque_limit"),
         (dict(hand_eye=[2.0] * 16), "hand_eye"),
         (dict(use_camera_info=False), "intrinsics"),
+        (dict(intrinsics=[0.0, 2186.0, 340.0, 199.0]), "intrinsics"),
+        (dict(image_size=[640.0]), "image_size"),
         (dict(controller_type="pid"), "controller_type"),
         (dict(rate_degree=3), "rate_degree"),
         (dict(gain_typo=1.0), "gain_typo"),

@@ -36,7 +36,7 @@ from sensor_msgs.msg import CameraInfo, JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from vtrack_ros import topics
-from vtrack_ros.core.camera import Camera
+from vtrack_ros.core.camera import Camera, intrinsic_matrix
 from vtrack_ros.core.controller import StepResult, TrackingController
 from vtrack_ros.core.estimators import RATE_ESTIMATORS, FeatureRates
 from vtrack_ros.core.gains import CONTROLLER_TYPES, ControllerOptions, GainError, Gains
@@ -275,18 +275,18 @@ class ControllerNode(Node):
             for name in ("intrinsics", "image_size"):
                 if not p[name]:
                     raise ParameterError(f"parameter '{name}': needed with use_camera_info false")
+        if p["intrinsics"]:
+            try:
+                intrinsic_matrix(*p["intrinsics"])
+            except ValueError as exc:
+                raise ParameterError(f"parameter 'intrinsics': {exc}") from None
         fx_fy_cx_cy = p["intrinsics"] or (
             None if k is None else [k[0, 0], k[1, 1], k[0, 2], k[1, 2]]
         )
         wh = [round(v) for v in p["image_size"]] or (None if size is None else list(size))
         if fx_fy_cx_cy is None or wh is None:
             return None
-        try:
-            return Camera.from_intrinsics(*fx_fy_cx_cy, *wh, T_ec=self._T_ec)
-        except ValueError as exc:
-            if k is not None and not p["intrinsics"]:
-                raise
-            raise ParameterError(f"parameter 'intrinsics': {exc}") from None
+        return Camera.from_intrinsics(*fx_fy_cx_cy, *wh, T_ec=self._T_ec)  # ValueError: bad k
 
     def _make_controller(self, camera: Camera) -> TrackingController:
         y_d = np.asarray(self._p["y_d"], dtype=float) if self._p["y_d"] else None
