@@ -48,9 +48,10 @@ def renderer_fps(renderer: str, frames: int, image: ImageOptions | None = None) 
 def physics_rate(steps: int) -> float:
     with World() as world:
         tau = np.zeros(3)
+        q, dq = world.arm.state()
         start = time.perf_counter()
         for _ in range(steps):
-            world.arm.step(tau)
+            q, dq = world.arm.step(q, dq, tau)
         return steps / (time.perf_counter() - start)
 
 
@@ -87,13 +88,17 @@ def bridge_rtf(seconds: float, with_image_subscriber: bool) -> tuple[float, int]
         responder.create_subscription(Image, topics.IMAGE, frames.append, 10)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(responder)
-    first = None
+    first = last = None  # wall times of the first and the last answered joint state
+    answered = 0
     try:
         while proc.poll() is None:
             executor.spin_once(timeout_sec=0.05)
-            if first is None and responder.answered:
-                first = time.perf_counter()
-        wall = time.perf_counter() - (first or time.perf_counter())
+            if responder.answered > answered:
+                answered = responder.answered
+                last = time.perf_counter()
+                first = first or last
+        wall = (last - first) if first else 0.0
+        seconds = (answered - 1) * 0.01  # sim time between the first and the last
     finally:
         executor.shutdown()
         responder.destroy_node()

@@ -19,6 +19,7 @@ from __future__ import annotations
 from collections import deque
 from collections.abc import Sequence
 
+import cv2
 import numpy as np
 
 from vtrack_ros.core.camera import Camera
@@ -176,14 +177,12 @@ class DiscRenderer:
 class ImageEffects:
     """What a real camera adds: sensor noise, latency of N frames, dropped frames (seeded).
 
-    Noise: Gaussian, ``sigma`` grey levels, the same on the three channels of a pixel, drawn
-    from a bank of 8 precomputed noise fields shifted by a random offset each frame (fast,
-    and the same sequence for the same seed). Latency: :meth:`apply` returns the frame
-    rendered ``latency`` calls earlier (None until there is one). Dropped frames: a frame is
-    lost with probability ``drop`` (None).
+    Noise: Gaussian, ``sigma`` grey levels, the same on the three channels of a pixel: a
+    random window of one precomputed field of twice the image's size each frame (0.3 ms
+    instead of 15 ms for fresh draws; the same sequence for the same seed). Latency:
+    :meth:`apply` returns the frame rendered ``latency`` calls earlier (None until there is
+    one). Dropped frames: a frame is lost with probability ``drop`` (None).
     """
-
-    BANK = 8
 
     def __init__(
         self, shape: tuple[int, int], sigma: float, drop: float, latency: int, seed: int
@@ -192,8 +191,9 @@ class ImageEffects:
         self._rng = np.random.default_rng(noise_seed)
         self._drop_rng = np.random.default_rng(drop_seed)
         self.drop = drop
+        h, w = shape
         self._noise = (
-            np.rint(self._rng.normal(0.0, sigma, size=(self.BANK, *shape))).astype(np.int16)
+            np.rint(self._rng.normal(0.0, sigma, size=(2 * h, 2 * w))).astype(np.int16)
             if sigma > 0
             else None
         )
@@ -210,6 +210,7 @@ class ImageEffects:
         return self._queue[0]
 
     def _noisy(self, image: np.ndarray) -> np.ndarray:
-        k, dr, dc = self._rng.integers(0, (self.BANK, *image.shape[:2]))
-        noise = np.roll(self._noise[k], (dr, dc), axis=(0, 1))
-        return np.clip(image + noise[:, :, None], 0, 255).astype(np.uint8)
+        h, w = image.shape[:2]
+        r, c = self._rng.integers(0, (h, w))
+        noise = self._noise[r : r + h, c : c + w]
+        return cv2.add(image.astype(np.int16), cv2.merge([noise] * 3), dtype=cv2.CV_8U)

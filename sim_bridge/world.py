@@ -32,6 +32,7 @@ import warnings
 import xml.etree.ElementTree as ET
 from collections import deque
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 import cv2
@@ -106,6 +107,20 @@ class Arm:
             self.body, self.joints, pybullet.VELOCITY_CONTROL, forces=[0.0] * n
         )
         self._zero = [0.0] * n
+        self._Ia = np.diag(self.armature)
+        # the per-step calls, bound once (BulletClient builds a partial on every access)
+        cid = client._client
+        self._mass = partial(pybullet.calculateMassMatrix, self.body, physicsClientId=cid)
+        self._bias = partial(pybullet.calculateInverseDynamics, self.body, physicsClientId=cid)
+        self._torque = partial(
+            pybullet.setJointMotorControlArray,
+            self.body,
+            self.joints,
+            pybullet.TORQUE_CONTROL,
+            physicsClientId=cid,
+        )
+        self._states = partial(pybullet.getJointStates, self.body, self.joints, physicsClientId=cid)
+        self._step = partial(pybullet.stepSimulation, physicsClientId=cid)
 
     def reset(self, q: np.ndarray) -> None:
         for j, qj in zip(self.joints, q, strict=True):
@@ -113,22 +128,21 @@ class Arm:
 
     def state(self) -> tuple[np.ndarray, np.ndarray]:
         """Joint positions and velocities (n,), (n,)."""
-        states = self.client.getJointStates(self.body, self.joints)
+        states = self._states()
         return np.array([s[0] for s in states]), np.array([s[1] for s in states])
 
-    def step(self, tau: np.ndarray) -> None:
-        """One physics step with joint torques ``tau`` (n,) (already clipped)."""
-        c = self.client
-        q, dq = self.state()
+    def step(self, q: np.ndarray, dq: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """One physics step from state (q, dq) with joint torques ``tau`` (n,) (clipped).
+
+        Returns the new state (q, dq).
+        """
         ql, dql = q.tolist(), dq.tolist()
-        H = np.array(c.calculateMassMatrix(self.body, ql))
-        bias = np.array(c.calculateInverseDynamics(self.body, ql, dql, self._zero))
-        qdd = np.linalg.solve(H + np.diag(self.armature), tau - bias - self.friction * dq)
-        tau_pb = tau - self.friction * dq - self.armature * qdd
-        c.setJointMotorControlArray(
-            self.body, self.joints, pybullet.TORQUE_CONTROL, forces=tau_pb.tolist()
-        )
-        c.stepSimulation()
+        H = np.array(self._mass(ql))
+        bias = np.array(self._bias(ql, dql, self._zero))
+        qdd = np.linalg.solve(H + self._Ia, tau - bias - self.friction * dq)
+        self._torque(forces=(tau - self.friction * dq - self.armature * qdd).tolist())
+        self._step()
+        return self.state()
 
 
 def _repair_inertias(client: BulletClient, body: int, urdf: str, links: list[str]) -> None:
@@ -246,9 +260,8 @@ class World:
             raise ValueError(f"torque must be {len(self._tau)} finite numbers, got {tau}")
         self._tau = np.clip(tau, -self.arm.effort_limit, self.arm.effort_limit)
         for _ in range(max(1, round(duration / self.dt))):
-            self.arm.step(self._tau)
+            self._q, self._dq = self.arm.step(self._q, self._dq, self._tau)
             self._steps += 1
-            self._q, self._dq = self.arm.state()
             self._history.append(self._q)
         return self._tau.copy()
 
