@@ -308,3 +308,31 @@ def test_simulation_output_gives_the_same_numbers(tmp_path: Path) -> None:
     assert {k: s[k] for k in expected} == expected
     assert plot.main([str(tmp_path)]) == 0
     assert (tmp_path / "figure.png").stat().st_size > 20_000
+
+
+def test_image_errors_that_stop_early_count_as_diverged(tmp_path: Path) -> None:
+    v3s, pts = "geometry_msgs/msg/Vector3Stamped", "geometry_msgs/msg/PointStamped"
+    with Writer(tmp_path / "b", version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        err = w.add_connection(topics.IMAGE_ERROR, v3s, typestore=TS)
+        truth = w.add_connection(topics.GROUND_TRUTH, pts, typestore=TS)
+        for i in range(61):  # 10 Hz for 6 s; the image errors (small) stop after 2 s
+            t = 1.0 + 0.1 * i
+            if i <= 20:
+                v = TS.types["geometry_msgs/msg/Vector3"](1.0, 0.0, 0.0)
+                w.write(err, i, TS.serialize_cdr(_stamped(v3s, t, vector=v), v3s))
+            p = TS.types["geometry_msgs/msg/Point"](0.5, 0.0, 0.1)
+            w.write(truth, i, TS.serialize_cdr(_stamped(pts, t, point=p), pts))
+    rec = load(tmp_path / "b")
+    assert rec.end() == pytest.approx(6.0) and rec.default_settle() == pytest.approx(3.0)
+    s = report.summary(rec, settle=0.0)
+    assert s["image_error_gap_at_end_s"] == pytest.approx(4.0)
+    assert s["image_error_max_px"] == pytest.approx(1.0) and s["diverged"] is True
+
+
+def test_gaps_are_not_drawn_across() -> None:
+    t = np.array([0.0, 0.1, 0.2, 1.0, 1.1])
+    v = np.arange(5.0)[:, None]
+    tg, vg = plot.gapped(t, v)
+    np.testing.assert_allclose(tg, [0.0, 0.1, 0.2, 0.6, 1.0, 1.1])
+    assert np.isnan(vg[3, 0]) and np.nansum(vg) == v.sum()
+    assert len(plot.gapped(t[:3], v[:3])[0]) == 3  # even steps: nothing inserted

@@ -31,7 +31,7 @@ from vtrack_ros import topics as vtopics
 from vtrack_ros.analysis.bag import BagError, load
 from vtrack_ros.analysis.recover import main as recover_main
 from vtrack_ros.analysis.recover import recover
-from vtrack_ros.nodes.recorder_node import flush
+from vtrack_ros.nodes.recorder_node import flush, log_time
 
 pytestmark = pytest.mark.ros
 
@@ -346,3 +346,12 @@ def test_known_topics_are_subscribed_before_they_are_published(
     assert qos[vtopics.JOINT_STATES] == "RELIABLE" and qos[vtopics.FEATURE] == "BEST_EFFORT"
     # silent topics are not in the bag; /diagnostics is, with the recorder's own
     assert set(counts) == {vtopics.JOINT_STATES, vtopics.FEATURE, vtopics.DIAGNOSTICS}
+
+
+def test_log_time_is_the_node_time_of_reception() -> None:
+    since, now = (1_000, 5_000), (2_000, 5_500)  # (wall, node) ns at two drains
+    assert log_time(1_500, since, now) == 5_250  # halfway
+    assert log_time(500, since, now) == 5_000 and log_time(2_500, since, now) == 5_500
+    assert log_time(1_500, (1_000, 5_000), (2_000, 5_000)) == 5_000  # sim clock standing still
+    assert log_time(1_500, (1_000, 0), (2_000, 9_000)) == 9_000  # the clock has just started
+    assert log_time(1_500, (1_000, 5_000), (2_000, 100)) == 100  # clock reset

@@ -64,6 +64,14 @@ class Recording:
     def get(self, name: str) -> Series | None:
         return self.series.get(name)
 
+    def end(self) -> float:
+        """Time [s] of the last sample of any series (0 for an empty recording)."""
+        return max((float(s.t[-1]) for s in self.series.values() if len(s.t)), default=0.0)
+
+    def default_settle(self) -> float:
+        """Half-way between the first image error (t = 0) and the end of the recording."""
+        return 0.5 * self.end()
+
 
 def _vector(msg: Any) -> Any:
     return msg.point if hasattr(msg, "point") else msg.vector

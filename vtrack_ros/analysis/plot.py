@@ -18,7 +18,6 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from vtrack_ros.analysis.bag import BagError, Recording, Series, open_run
-from vtrack_ros.analysis.metrics import default_settle
 
 COLORS = ("tab:blue", "tab:orange", "tab:green")
 PHI_TITLE = r"(c) estimated dynamic parameters $\hat\phi$"
@@ -53,6 +52,20 @@ def most_changed(phi: np.ndarray, count: int = SHOWN_MAX) -> np.ndarray:
     return np.sort(moving[order][:count])
 
 
+def gapped(t: np.ndarray, v: np.ndarray, factor: float = 5.0) -> tuple[np.ndarray, np.ndarray]:
+    """``t`` (N,), ``v`` (N, k) with a NaN row in every gap longer than ``factor`` × the median
+    step, so that lines are not drawn across periods without data (target lost, hold)."""
+    if len(t) < 3:
+        return t, v
+    dt = np.diff(t)
+    gaps = np.flatnonzero(dt > factor * np.median(dt))
+    if len(gaps) == 0:
+        return t, v
+    t = np.insert(t.astype(float), gaps + 1, t[gaps] + 0.5 * dt[gaps])
+    v = np.insert(v.astype(float), gaps + 1, np.nan, axis=0)
+    return t, v
+
+
 def _missing(ax: Axes, what: str) -> None:
     ax.text(0.5, 0.5, f"no {what} in this bag", ha="center", va="center", transform=ax.transAxes)
 
@@ -63,15 +76,16 @@ def _errors(ax: Axes, err: Series | None, settle: float) -> None:
     if err is None:
         _missing(ax, "image error")
         return
+    t, v = gapped(err.t, err.v)
     for i, name in enumerate(("u", "v")):
-        ax.plot(err.t, err.v[:, i], color=COLORS[i], lw=1.2, label=f"$\\Delta {name}$")
+        ax.plot(t, v[:, i], color=COLORS[i], lw=1.2, label=f"$\\Delta {name}$")
     ax.axhline(0.0, color="0.6", lw=0.6)
     ax.legend(**OUTSIDE)
-    late = err.t >= settle
-    if late.sum() > 1 and settle > err.t[0]:
+    late = t >= settle
+    if np.isfinite(v[late]).sum() > 2 and settle > t[0]:
         inset = ax.inset_axes((0.45, 0.12, 0.38, 0.5))
         for i in range(2):
-            inset.plot(err.t[late], err.v[late, i], color=COLORS[i], lw=0.9)
+            inset.plot(t[late], v[late, i], color=COLORS[i], lw=0.9)
         inset.set_title(f"zoom: t ≥ {settle:.3g} s [px]", fontsize=8)
         inset.tick_params(labelsize=7)
         inset.grid(alpha=0.3)
@@ -85,9 +99,10 @@ def _object(ax: Axes, est: Series | None, truth: Series | None) -> None:
     if est is None and truth is None:
         _missing(ax, "object estimate")
         return
+    t, v = gapped(est.t, est.v) if est is not None else (None, None)
     for i, axis in enumerate("xyz"):
-        if est is not None:
-            ax.plot(est.t, est.v[:, i], color=COLORS[i], lw=1.2, label=f"$\\hat{{x}}_{axis}$")
+        if v is not None:
+            ax.plot(t, v[:, i], color=COLORS[i], lw=1.2, label=f"$\\hat{{x}}_{axis}$")
         if truth is not None:
             ax.plot(
                 truth.t, truth.v[:, i], color=COLORS[i], lw=1.0, ls="--", label=f"${axis}$ true"
@@ -120,8 +135,7 @@ def _parameters(ax: Axes, phi: Series | None) -> None:
 def figure(rec: Recording, settle: float | None = None, title: str | None = None) -> Figure:
     """The three-panel figure of a recording."""
     err = rec.get("image_error")
-    if settle is None:
-        settle = default_settle(err.t) if err is not None else 0.0
+    settle = rec.default_settle() if settle is None else settle
     fig = Figure(figsize=(9.5, 10), layout="constrained")  # no pyplot: Agg, no global state
     axes = fig.subplots(3, 1, sharex=True)
     _errors(axes[0], err, settle)

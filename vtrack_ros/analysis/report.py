@@ -2,8 +2,10 @@
 
 The keys of :func:`vtrack_ros.analysis.metrics.summarize` (the same as ``vtrack simulate``),
 computed from ``/vtrack/image_error`` and ``/vtrack/effort_command``, plus what only a bag
-has: control periods missed (from ``/vtrack/timing``), compute time, diagnostics by level and
-per-topic message counts. The real-time factor is not in a sim-time bag; ``vtrack demo`` adds it.
+has: control periods missed (from ``/vtrack/timing``), compute time, diagnostics by level,
+per-topic message counts, and how long before the end the image errors stop (a run whose
+image errors stop more than 1 s early counts as diverged: the target was lost).
+The real-time factor is not in a sim-time bag; ``vtrack demo`` adds it.
 """
 
 from __future__ import annotations
@@ -20,16 +22,26 @@ from vtrack_ros.analysis.bag import BagError, Recording, open_run
 from vtrack_ros.analysis.metrics import SETTLE_THRESHOLD_PX, periods_missed, summarize
 
 LEVELS = ("ok", "warn", "error", "stale")
+LOST_AT_END_S = 1.0  # image errors ending longer than this before the recording: diverged
 
 
 def summary(
     rec: Recording, settle: float | None = None, threshold_px: float = SETTLE_THRESHOLD_PX
 ) -> dict[str, Any]:
-    """Summary of a recording, JSON-ready."""
+    """Summary of a recording, JSON-ready.
+
+    ``settle`` None: half-way through the recording. Also diverged: image errors that stop
+    more than :data:`LOST_AT_END_S` before the recording ends (the target was lost).
+    """
     err, tau = rec.get("image_error"), rec.get("effort_command")
     t = err.t if err is not None else np.empty(0)
     dy = err.v if err is not None else np.empty((0, 2))
+    settle = rec.default_settle() if settle is None else settle
     out = summarize(t, dy, tau.v if tau is not None else None, settle, threshold_px)
+    out["duration_s"] = rec.end()
+    gap = rec.end() - float(t[-1]) if len(t) else rec.end()
+    out["image_error_gap_at_end_s"] = gap
+    out["diverged"] = bool(out["diverged"] or gap > LOST_AT_END_S)
     timing = rec.get("timing")
     if timing is not None and len(timing.t):
         compute_ms = 1e3 * timing.v[:, 0]
@@ -60,6 +72,7 @@ UNITS = {
     "settle_s": "s",
     "settle_threshold_px": "px",
     "duration_s": "s",
+    "image_error_gap_at_end_s": "s",
     "control_period_s": "s",
     "compute_time_p50_ms": "ms",
     "compute_time_p99_ms": "ms",

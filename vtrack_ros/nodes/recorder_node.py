@@ -22,9 +22,9 @@ so Jazzy's ``ros2 bag info`` / ``ros2 bag play`` can read it.
   ``TOPIC``) and the publishers matched (``TOPIC publishers``); only once the recorder has
   matched a publisher are its messages sure to arrive (a reliable volatile reader drops what
   a writer sent before the reader matched it).
-- Log time of a message = the node's clock when it is taken, so log times are quantised to
-  ``drain_period`` (header stamps are exact; the analysis uses those). With ``use_sim_time``
-  the bag is in sim time; messages taken before the first ``/clock`` are stamped 0 (not wall
+- Log time of a message = the node's clock at its reception (the rmw reception time, placed
+  linearly between the node times of two drains). With ``use_sim_time`` the bag is in sim
+  time; messages taken before the first ``/clock`` are stamped 0 (not wall
   time: mixing the two time bases would put 56 years between the first and later messages and
   break ``ros2 bag play``).
 - SIGINT/SIGTERM: ``destroy_node`` first drains what the subscriptions still hold, then closes
@@ -146,6 +146,19 @@ def message_class(msgtype: str) -> type:
     return getattr(importlib.import_module(package.replace("/", ".")), name)
 
 
+def log_time(received: int, since: tuple[int, int], now: tuple[int, int]) -> int:
+    """The node's time [ns] at a reception (wall ns) between two drains, each (wall, node) ns.
+
+    Linear between the node times of the previous and this drain, so a sim-time bag gets the
+    sim time of reception to within a control period, a wall-time bag the reception time.
+    The node's time now when its clock stood still, went back, or has just started.
+    """
+    (w0, s0), (w1, s1) = since, now
+    if w1 <= w0 or s1 <= s0 or s0 == 0:
+        return s1
+    return s0 + (s1 - s0) * min(max(received - w0, 0), w1 - w0) // (w1 - w0)
+
+
 def flush(writer: Writer) -> None:
     """Put what the writer holds on disk (a complete MCAP chunk; a sqlite3 commit)."""
     storage = writer.storage
@@ -186,6 +199,7 @@ class Recorder(Node):
         self.wanted = list(dict.fromkeys(self.p["topics"]))
         self.skipped: set[str] = set()
         self.topics: dict[str, Recorded] = {}
+        self.last_drain = (time.time_ns(), self.get_clock().now().nanoseconds)  # (wall, node) ns
         # holds the subscriptions; never spun, so no executor callback per message
         self.io = Node(
             f"{self.get_name()}_io",
@@ -276,14 +290,20 @@ class Recorder(Node):
         )
 
     def drain(self) -> None:
-        """Write every message the subscriptions hold, stamped with the clock now."""
-        now = self.get_clock().now().nanoseconds
+        """Write every message the subscriptions hold, at the node's time of its reception."""
+        since, self.last_drain = (
+            self.last_drain,
+            (time.time_ns(), self.get_clock().now().nanoseconds),
+        )
         for topic, rec in self.topics.items():
             with rec.sub.handle:  # rclpy's own way of taking a message (executors.py)
                 while (taken := rec.sub.handle.take_message(rec.sub.msg_type, True)) is not None:
                     if rec.conn is None:
                         rec.conn = self.connect(topic, rec)
-                    self.writer.write(rec.conn, now, taken[0])
+                    received = taken[1].get("received_timestamp") or self.last_drain[0]
+                    self.writer.write(
+                        rec.conn, log_time(received, since, self.last_drain), taken[0]
+                    )
                     rec.count += 1
 
     def publish_diagnostics(self) -> None:
