@@ -9,6 +9,10 @@ or with a zero stamp get their bag log time mapped onto the stamp clock through 
 that have both (so a wall-clock ``ros2 bag record`` of a sim-time run still lines up).
 ``t = 0`` is the first image error (the controller's first step), or the earliest message if
 the bag has no image error.
+
+:func:`open_run` also reads the ``timeseries.npz`` of ``vtrack simulate --out DIR`` into the
+same :class:`Recording`, so that plots and metrics of ROS and ROS-free runs compare directly.
+A bag without ``metadata.yaml`` (recorder killed) is refused with the command that recovers it.
 """
 
 from __future__ import annotations
