@@ -55,9 +55,9 @@ def seconds(stamp: TimeMsg) -> float:
 
 
 def stamp(t: float) -> TimeMsg:
-    """Seconds to a message stamp."""
-    sec = int(t // 1)
-    return TimeMsg(sec=sec, nanosec=min(round((t - sec) * 1e9), 999_999_999))
+    """Seconds to a message stamp (rounded to the nearest nanosecond)."""
+    sec, nanosec = divmod(round(t * 1e9), 1_000_000_000)
+    return TimeMsg(sec=sec, nanosec=nanosec)
 
 
 def diagnostic(
