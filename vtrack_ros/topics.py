@@ -27,6 +27,27 @@ DIAGNOSTICS = "/diagnostics"  # diagnostic_msgs/DiagnosticArray
 GROUND_TRUTH = "/vtrack/ground_truth/object"  # geometry_msgs/PointStamped, base frame
 CLOCK = "/clock"  # rosgraph_msgs/Clock
 
+# the message type of each topic above
+TYPES = {
+    JOINT_STATES: "sensor_msgs/msg/JointState",
+    IMAGE: "sensor_msgs/msg/Image",
+    CAMERA_INFO: "sensor_msgs/msg/CameraInfo",
+    FEATURE: "geometry_msgs/msg/PointStamped",
+    DEBUG_IMAGE: "sensor_msgs/msg/Image",
+    EFFORT_COMMAND: "sensor_msgs/msg/JointState",
+    EFFORT_CONTROLLER: "std_msgs/msg/Float64MultiArray",
+    IMAGE_ERROR: "geometry_msgs/msg/Vector3Stamped",
+    S_Y: "geometry_msgs/msg/Vector3Stamped",
+    XI: "geometry_msgs/msg/Vector3Stamped",
+    Z_HAT: "geometry_msgs/msg/Vector3Stamped",
+    OBJECT_ESTIMATE: "geometry_msgs/msg/PointStamped",
+    PHI_HAT: "std_msgs/msg/Float64MultiArray",
+    TIMING: "geometry_msgs/msg/Vector3Stamped",
+    DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
+    GROUND_TRUTH: "geometry_msgs/msg/PointStamped",
+    CLOCK: "rosgraph_msgs/msg/Clock",
+}
+
 RECORDED = (
     JOINT_STATES,
     CAMERA_INFO,

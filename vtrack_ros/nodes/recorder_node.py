@@ -10,12 +10,13 @@ so Jazzy's ``ros2 bag info`` / ``ros2 bag play`` can read it.
   belong to a second node that is never spun: every ``drain_period`` s one timer takes all
   queued messages (measured, 12 topics at 100 Hz: 4 % of a core, against 20 % with one
   executor callback per message).
-- The package's topics (:data:`KNOWN_TYPES`) are subscribed at start, before their publishers
-  exist, so their first messages are not lost to the recorder's discovery; other topics are
-  found by polling the graph every ``poll_period`` s and subscribed once they have a publisher
-  (whose type and QoS decide the subscription's). An early subscription that has received
-  nothing is remade to suit its publishers (best effort, transient local). A topic's bag
-  connection (type definition, the publishers' offered QoS) is made at its first message.
+- The package's topics (:data:`vtrack_ros.topics.TYPES`) are subscribed at start, before
+  their publishers exist, so their first messages are not lost to the recorder's discovery;
+  other topics are found by polling the graph every ``poll_period`` s and subscribed once
+  they have a publisher (whose type and QoS decide the subscription's). An early
+  subscription that has received nothing is remade to suit its publishers (best effort,
+  transient local). A topic's bag connection (type definition, the publishers' offered
+  QoS) is made at its first message.
   Polling, flushing and diagnostics run on the steady clock, so they go on while a sim-time
   clock stands still (a lockstep bridge waiting).
 - ``/diagnostics`` every ``diagnostics_period`` s: per topic the messages recorded (key
@@ -80,28 +81,6 @@ PARAMS = (
     Param("flush_period", 1.0, "period of writing to disk [s]", min=0.0, exclusive_min=True),
     Param("diagnostics_period", 1.0, "period of /diagnostics with counts [s]; 0: off", min=0.0),
 )
-
-
-KNOWN_TYPES = {
-    topics.JOINT_STATES: "sensor_msgs/msg/JointState",
-    topics.IMAGE: "sensor_msgs/msg/Image",
-    topics.CAMERA_INFO: "sensor_msgs/msg/CameraInfo",
-    topics.FEATURE: "geometry_msgs/msg/PointStamped",
-    topics.DEBUG_IMAGE: "sensor_msgs/msg/Image",
-    topics.EFFORT_COMMAND: "sensor_msgs/msg/JointState",
-    topics.EFFORT_CONTROLLER: "std_msgs/msg/Float64MultiArray",
-    topics.IMAGE_ERROR: "geometry_msgs/msg/Vector3Stamped",
-    topics.S_Y: "geometry_msgs/msg/Vector3Stamped",
-    topics.XI: "geometry_msgs/msg/Vector3Stamped",
-    topics.Z_HAT: "geometry_msgs/msg/Vector3Stamped",
-    topics.OBJECT_ESTIMATE: "geometry_msgs/msg/PointStamped",
-    topics.PHI_HAT: "std_msgs/msg/Float64MultiArray",
-    topics.TIMING: "geometry_msgs/msg/Vector3Stamped",
-    topics.DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
-    topics.GROUND_TRUTH: "geometry_msgs/msg/PointStamped",
-    topics.CLOCK: "rosgraph_msgs/msg/Clock",
-}
-"""Types of the package's topics (see :mod:`vtrack_ros.topics`): subscribed at start."""
 
 
 def to_bag_qos(qos: QoSProfile) -> Qos:
@@ -209,8 +188,8 @@ class Recorder(Node):
             enable_rosout=False,
         )
         for topic in self.wanted:  # known types: subscribed before their publishers exist
-            if topic in KNOWN_TYPES:
-                self.subscribe(topic, KNOWN_TYPES[topic], [])
+            if topic in topics.TYPES:
+                self.subscribe(topic, topics.TYPES[topic], [])
         # wall-clock timers: discovery and disk writes go on while a sim-time clock stands still
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(self.p["drain_period"], self.drain, clock=steady)
