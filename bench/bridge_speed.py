@@ -25,7 +25,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from sim_bridge.world import ImageOptions, World, WorldConfig  # noqa: E402
-from vtrack_ros.paths import config_path  # noqa: E402
+from vtrack_ros.nodes.runtime import use_default_dds_profile  # noqa: E402
 
 warnings.filterwarnings("ignore", message="link .* URDF inertia")
 
@@ -116,7 +116,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     os.environ.setdefault("ROS_DOMAIN_ID", str(200 + os.getpid() % 30))
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(config_path("fastdds.xml")))
+    use_default_dds_profile()
 
     rows: list[tuple[str, str]] = [
         ("TinyRenderer, whole scene [frames/s]", f"{renderer_fps('tiny', 40):.0f}"),

@@ -11,7 +11,9 @@
     - kinematic layout: joint 1 vertical (z, yaw), joints 2 and 3 horizontal (y, pitch), links 2
       and 3 along +x at q = 0; joint 2 sits 0.05 m above joint 1, joint 1 0.10 m above the base.
       This is the usual layout of such an arm and what the photo (Fig. 2) suggests.
-    - link 1 mass 0.2 kg; links 2 and 3 as uniform thin rods (I = m L^2 / 12 about their
+    - link 1 mass 0.2 kg, Ixx = Iyy = 0.0025 kg m^2 (half of Izz: the least that satisfies the
+      triangle inequality Ixx + Iyy >= Izz of a physical body, which PyBullet enforces; link 1
+      only turns about z, so they do not enter the dynamics); links 2 and 3 as uniform thin rods (I = m L^2 / 12 about their
       centre, COM at half length); small axial inertias. Gives the paper's masses and lengths.
     - camera body 0.02 kg at the tip of link 3 (a small board camera; the paper's link-3 mass
       is taken to exclude it). Its frame camera_optical_frame is the ROS optical convention:
@@ -52,7 +54,7 @@
     <inertial>
       <origin xyz="0 0 0.025"/>
       <mass value="0.2"/>
-      <inertia ixx="0.0001" ixy="0" ixz="0" iyy="0.0001" iyz="0" izz="0.005"/>
+      <inertia ixx="0.0025" ixy="0" ixz="0" iyy="0.0025" iyz="0" izz="0.005"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0.025"/>

@@ -12,11 +12,14 @@ from pathlib import Path
 
 import pytest
 
+from vtrack_ros.nodes.runtime import use_default_dds_profile
+
 ROOT = Path(__file__).resolve().parent.parent
 
 # In-process rclpy tests use this process's own domain; discovery never leaves the host.
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ["ROS_DOMAIN_ID"] = str(1 + os.getpid() % 100)
+use_default_dds_profile()  # before any rclpy.init, here and in child processes
 _domains = itertools.count(start=101 + os.getpid() % 50)
 
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import time
 from collections import defaultdict
 
@@ -20,13 +19,6 @@ from std_msgs.msg import Float64MultiArray
 from vtrack_ros import topics
 from vtrack_ros.core.trajectories import TrajectorySpec, make_trajectory
 from vtrack_ros.nodes.runtime import seconds
-from vtrack_ros.paths import config_path
-
-# 768 kB images at 100 frames/s need Fast DDS's larger shared-memory segment in every
-# participant that receives them (see config/fastdds.xml). Fast DDS reads the file once per
-# process, at its first participant, so this is set at import (collection), before any test.
-# Belongs in conftest.py for all tests; until then, here.
-os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(config_path("fastdds.xml")))
 
 pytestmark = pytest.mark.ros
 FAST = ("-p", "renderer:=fast", "-p", "startup_timeout:=20.0")

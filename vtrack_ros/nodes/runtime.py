@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from collections.abc import Callable, Mapping
 
@@ -13,6 +14,7 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 
 from vtrack_ros.nodes.params import ParameterError
+from vtrack_ros.paths import config_path
 
 RCLError = _rclpy.RCLError
 
@@ -22,12 +24,22 @@ ERROR = DiagnosticStatus.ERROR
 STALE = DiagnosticStatus.STALE
 
 
+def use_default_dds_profile(environ: dict[str, str] | os._Environ = os.environ) -> None:
+    """Use the package's Fast DDS profile unless one is chosen (FASTRTPS_DEFAULT_PROFILES_FILE).
+
+    Its large shared-memory segment lets a process receive 768 kB images at 100 frames/s
+    without stalling its other topics (see config/fastdds.xml). Must happen before rclpy.init.
+    """
+    environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(config_path("fastdds.xml")))
+
+
 def run(make_node: Callable[[], Node], argv: list[str] | None = None) -> int:
     """Init rclpy with ``argv`` (``--ros-args`` included), build the node and spin it.
 
     A :class:`ParameterError` at start-up prints one line naming the parameter and exits 2.
     SIGINT/SIGTERM shut down cleanly (``destroy_node`` runs, so nodes can finalise files).
     """
+    use_default_dds_profile()
     rclpy.init(args=sys.argv if argv is None else argv)
     node: Node | None = None
     try:
