@@ -236,6 +236,33 @@ def test_lockstep_torque_equals_the_core_with_a_gain_change_and_bad_messages(con
 
 
 @pytest.mark.timeout(60)
+def test_lockstep_camera_at_half_rate_answers_after_sync_wait_like_the_core(context) -> None:
+    """Every other period has no frame: the node waits sync_wait, then steps on the older
+    feature (extrapolated by the rate estimator), exactly as the core does."""
+    node, peer, executor = start(context, **{**LOCKSTEP, "sync_wait": 0.05})
+    drive = Lockstep(node, peer, executor)
+    drive.clock(0.99)
+    peer.send_info()
+    assert spin_until(executor, lambda: node.camera_ready, 5.0)
+    core = TrackingController(
+        ROBOT, CAMERA, Gains(), ControllerOptions("paper", ROBOT.effort_limit)
+    )
+    rates = FeatureRates("ego_motion", 0.1, 2, 5000.0)
+    order = [ROBOT.joint_names.index(j) for j in LOCKSTEP["joints"]]
+    for k in range(16):
+        t = 1.0 + 0.01 * k
+        q, qd, y = motion(t)
+        frame = k % 2 == 0
+        command = drive.step(t, q, qd, y, feature=frame)
+        if frame:
+            rates.add_feature(t, y)
+        yy, yd, ydd, qdd = rates.at(t, qd, lambda y, q=q: core.image_jacobian(q, y))
+        tau = core.step(q, qd, yy, yd, 0.01, qdd=qdd, ydd=ydd).tau
+        np.testing.assert_allclose(command.effort, tau[order], rtol=1e-9, atol=1e-12)
+    assert node.supervisor.state.value == "tracking" and node.counts["steps"] == 16
+
+
+@pytest.mark.timeout(60)
 def test_lockstep_outside_the_image_holds_and_a_core_fault_recovers(context, monkeypatch) -> None:
     node, peer, executor = start(context, **LOCKSTEP, fault_retry=0.05, hold_damping=0.3)
     drive = Lockstep(node, peer, executor)
