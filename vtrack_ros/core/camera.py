@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -59,17 +60,19 @@ class Camera:
     def paper(cls, T_ec: np.ndarray | None = None) -> Camera:
         return cls.from_intrinsics(*PAPER_INTRINSICS, *PAPER_RESOLUTION, T_ec=T_ec)
 
-    @property
+    @cached_property
     def M(self) -> np.ndarray:
-        """Perspective projection matrix (3, 4) = K [R_ce | t_ce] (eq. 1)."""
-        return self.K @ np.linalg.inv(self.T_ec)[:3]
+        """Perspective projection matrix (3, 4) = K [R_ce | t_ce] (eq. 1), computed once."""
+        M = self.K @ np.linalg.inv(self.T_ec)[:3]
+        M.flags.writeable = False
+        return M
 
-    @property
+    @cached_property
     def P(self) -> np.ndarray:
         """First two rows of M (2, 4)."""
         return self.M[:2]
 
-    @property
+    @cached_property
     def m3(self) -> np.ndarray:
         """Third row of M (4,)."""
         return self.M[2]
