@@ -85,3 +85,20 @@ def processes(ros_env: dict[str, str], tmp_path: Path) -> Iterator[Processes]:
         yield procs
     finally:
         procs.close()
+
+
+@pytest.fixture
+def probe_factory(ros_env: dict[str, str]) -> Iterator:
+    """Make :class:`ros_probe.Probe` nodes in the child processes' domain; closed after."""
+    from ros_probe import Probe
+
+    probes: list[Probe] = []
+
+    def make(answer=None, record=None) -> Probe:
+        kw = {} if record is None else {"record": record}
+        probes.append(Probe(int(ros_env["ROS_DOMAIN_ID"]), answer, **kw))
+        return probes[-1]
+
+    yield make
+    for p in probes:
+        p.close()

@@ -3,17 +3,11 @@
 from __future__ import annotations
 
 import time
-from collections import defaultdict
 
 import numpy as np
 import pytest
-import rclpy
-from geometry_msgs.msg import PointStamped
-from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-from rcl_interfaces.srv import SetParameters
-from rclpy.executors import SingleThreadedExecutor
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import CameraInfo, Image, JointState
+from rcl_interfaces.msg import ParameterType, ParameterValue
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from vtrack_ros import topics
@@ -23,71 +17,6 @@ from vtrack_ros.nodes.runtime import seconds
 pytestmark = pytest.mark.ros
 FAST = ("-p", "renderer:=fast", "-p", "startup_timeout:=20.0")
 NAMES = ["joint1", "joint2", "joint3"]
-
-
-class Probe:
-    """In-process rclpy node in the bridge's domain: records what it publishes, answers it.
-
-    ``answer(msg)`` returns the commands (JointState or Float64MultiArray) to send for a joint
-    state, or None for none.
-    """
-
-    def __init__(self, domain_id: int, answer=None) -> None:
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = rclpy.create_node("probe", context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self.got: dict[str, list] = defaultdict(list)
-        self.answer = answer
-        self.cmd = self.node.create_publisher(JointState, topics.EFFORT_COMMAND, 10)
-        self.array = self.node.create_publisher(Float64MultiArray, topics.EFFORT_CONTROLLER, 10)
-        for topic, kind in (
-            (topics.JOINT_STATES, JointState),
-            (topics.IMAGE, Image),
-            (topics.CAMERA_INFO, CameraInfo),
-            (topics.GROUND_TRUTH, PointStamped),
-            (topics.CLOCK, Clock),
-        ):
-            self.node.create_subscription(kind, topic, self._recorder(topic), 10)
-
-    def _recorder(self, topic: str):
-        def record(msg) -> None:
-            self.got[topic].append(msg)
-            if topic == topics.JOINT_STATES and self.answer is not None:
-                for command in self.answer(msg) or []:
-                    is_array = isinstance(command, Float64MultiArray)
-                    (self.array if is_array else self.cmd).publish(command)
-
-        return record
-
-    def spin_until(self, done, timeout: float) -> None:
-        end = time.monotonic() + timeout
-        while not done() and time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.05)
-
-    def spin_while_running(self, proc, timeout: float) -> None:
-        self.spin_until(lambda: proc.poll() is not None, timeout)
-        self.spin_until(lambda: False, 0.3)  # what was still in flight
-
-    def set_parameter(self, name: str, value: ParameterValue) -> bool:
-        client = self.node.create_client(SetParameters, "/sim_bridge/set_parameters")
-        assert client.wait_for_service(timeout_sec=10.0)
-        future = client.call_async(
-            SetParameters.Request(parameters=[Parameter(name=name, value=value)])
-        )
-        self.spin_until(future.done, 10.0)
-        return future.result().results[0].successful
-
-    def set_paused(self, value: bool) -> bool:
-        return self.set_parameter(
-            "paused", ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=value)
-        )
-
-    def close(self) -> None:
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.shutdown(context=self.context)
 
 
 def command(stamp, efforts, names=NAMES) -> JointState:
@@ -113,19 +42,6 @@ def lockstep_answer(msg: JointState) -> list:
     if k == 30:  # with stamped commands coming, an array does not answer the period
         return [Float64MultiArray(data=[0.5, 0.0, 0.0]), command(stamp, [0, 0, 0])]
     return [command(stamp, [0, 0, 0])]
-
-
-@pytest.fixture
-def probe_factory(ros_env):
-    probes = []
-
-    def make(answer=None) -> Probe:
-        probes.append(Probe(int(ros_env["ROS_DOMAIN_ID"]), answer))
-        return probes[-1]
-
-    yield make
-    for p in probes:
-        p.close()
 
 
 @pytest.mark.timeout(90)

@@ -1,0 +1,98 @@
+"""An in-process rclpy node in a test's child-process domain: records topics, answers, sets
+parameters. Shared by the multi-process tests (``probe_factory`` fixture in conftest.py)."""
+
+from __future__ import annotations
+
+import importlib
+import time
+from collections import defaultdict
+from collections.abc import Callable, Iterable
+
+import rclpy
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from rclpy.executors import SingleThreadedExecutor
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from vtrack_ros import topics
+
+BRIDGE_TOPICS = (
+    topics.JOINT_STATES,
+    topics.IMAGE,
+    topics.CAMERA_INFO,
+    topics.GROUND_TRUTH,
+    topics.CLOCK,
+)
+
+
+def message_class(type_name: str) -> type:
+    """``sensor_msgs/msg/JointState`` -> the message class."""
+    package, _, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{package}.msg"), name)
+
+
+class Probe:
+    """Records every message of ``record`` (topic names of :data:`vtrack_ros.topics.TYPES`).
+
+    ``answer(msg)`` returns the commands (JointState or Float64MultiArray) to send for a joint
+    state, or None for none.
+    """
+
+    def __init__(
+        self,
+        domain_id: int,
+        answer: Callable | None = None,
+        record: Iterable[str] = BRIDGE_TOPICS,
+    ) -> None:
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node("probe", context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.got: dict[str, list] = defaultdict(list)
+        self.answer = answer
+        self.cmd = self.node.create_publisher(JointState, topics.EFFORT_COMMAND, 10)
+        self.array = self.node.create_publisher(Float64MultiArray, topics.EFFORT_CONTROLLER, 10)
+        for topic in record:
+            kind = message_class(topics.TYPES[topic])
+            self.node.create_subscription(kind, topic, self._recorder(topic), 100)
+
+    def _recorder(self, topic: str):
+        def record(msg) -> None:
+            self.got[topic].append(msg)
+            if topic == topics.JOINT_STATES and self.answer is not None:
+                for command in self.answer(msg) or []:
+                    is_array = isinstance(command, Float64MultiArray)
+                    (self.array if is_array else self.cmd).publish(command)
+
+        return record
+
+    def spin_until(self, done: Callable[[], bool], timeout: float) -> None:
+        end = time.monotonic() + timeout
+        while not done() and time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def spin_while_running(self, proc, timeout: float) -> None:
+        self.spin_until(lambda: proc.poll() is not None, timeout)
+        self.spin_until(lambda: False, 0.3)  # what was still in flight
+
+    def set_parameter(self, name: str, value: ParameterValue, node: str = "sim_bridge") -> bool:
+        client = self.node.create_client(SetParameters, f"/{node}/set_parameters")
+        assert client.wait_for_service(timeout_sec=10.0)
+        future = client.call_async(
+            SetParameters.Request(parameters=[Parameter(name=name, value=value)])
+        )
+        self.spin_until(future.done, 10.0)
+        return future.result().results[0].successful
+
+    def set_paused(self, value: bool) -> bool:
+        """The bridge's runtime ``paused`` parameter (withholds /joint_states)."""
+        return self.set_parameter(
+            "paused", ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=value)
+        )
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
