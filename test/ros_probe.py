@@ -54,9 +54,12 @@ class Probe:
         self.answer = answer
         self.cmd = self.node.create_publisher(JointState, topics.EFFORT_COMMAND, 10)
         self.array = self.node.create_publisher(Float64MultiArray, topics.EFFORT_CONTROLLER, 10)
-        for topic in record:
-            kind = message_class(topics.TYPES[topic])
-            self.node.create_subscription(kind, topic, self._recorder(topic), 100)
+        self.subscriptions = {
+            topic: self.node.create_subscription(
+                message_class(topics.TYPES[topic]), topic, self._recorder(topic), 100
+            )
+            for topic in record
+        }
 
     def _recorder(self, topic: str):
         def record(msg) -> None:
@@ -72,6 +75,14 @@ class Probe:
         end = time.monotonic() + timeout
         while not done() and time.monotonic() < end:
             self.executor.spin_once(timeout_sec=0.05)
+
+    def wait_for_publishers(self, *names: str, timeout: float = 30.0) -> None:
+        """Spin until every recorded topic ``names`` has a matched publisher (so none of its
+        messages is lost to discovery); raises if one has none by then."""
+        subs = [self.subscriptions[n] for n in names]
+        self.spin_until(lambda: all(s.get_publisher_count() > 0 for s in subs), timeout)
+        missing = [n for n, s in zip(names, subs, strict=True) if s.get_publisher_count() == 0]
+        assert not missing, f"no publisher matched on {missing} within {timeout} s"
 
     def spin_while_running(self, proc, timeout: float) -> None:
         self.spin_until(lambda: proc.poll() is not None, timeout)
