@@ -21,7 +21,11 @@ Time modes (``time_mode``):
 - ``realtime``: a wall-clock timer at the control period; physics follows the wall clock
   (catching up at most 5 periods, else it drops the backlog with a warning), the latest
   command is applied (zero torque once it is older than ``command_timeout``), messages are
-  stamped with the wall clock and no /clock is published, as with hardware.
+  stamped with the wall clock and no /clock is published, as with hardware. Until the first
+  valid command arrives (or ``startup_timeout`` passes) the arm is held at
+  ``initial_positions`` and the target at its t = 0 position: the bridge publishes every
+  period but runs no physics, so the arm does not fall under gravity while the controller
+  and vision are still connecting.
 
 Fault injection: the ``paused`` parameter (settable at run time) withholds /joint_states;
 in lockstep the bridge then runs at real-time pace like ``realtime`` (latest command or
@@ -58,7 +62,7 @@ THROTTLE = 2.0  # s between repeated warnings
 MAX_CATCH_UP = 5  # periods of physics a realtime tick may catch up
 EXIT_GRACE = 0.5  # wall s between the last period of ``duration`` and the exit (delivery)
 
-SPECS = (
+PARAMS = (
     Param("urdf", "", "URDF of the arm; empty: the package's config/arm3dof.urdf"),
     Param("camera_frame", "camera_optical_frame", "URDF frame of the camera (optical frame)"),
     Param("initial_positions", [0.05, 0.0, 0.0], "joint angles at t = 0 [rad], URDF order"),
@@ -78,7 +82,8 @@ SPECS = (
     Param(
         "startup_timeout",
         30.0,
-        "lockstep: wall s to wait for a controller before t = 0 (0: none)",
+        "wall s to wait for a controller before t = 0 (0: none); realtime: for its first "
+        "command, holding the arm still",
         0.0,
         3600.0,
     ),
@@ -219,7 +224,7 @@ def efforts_from_array(msg: Float64MultiArray, n: int) -> np.ndarray | str:
 class SimBridge(Node):
     def __init__(self) -> None:
         super().__init__("sim_bridge")
-        p = declare(self, SPECS)
+        p = declare(self, PARAMS)
         self.params = p
         config = world_config(p)
         self.steps_per_period = _multiple(p["control_period"], 1.0 / p["physics_rate"])
@@ -261,7 +266,7 @@ class SimBridge(Node):
         self.sub_array = self.create_subscription(
             Float64MultiArray, topics.EFFORT_CONTROLLER, self._on_array_command, 10
         )
-        watch(self, SPECS, self._on_change)
+        watch(self, PARAMS, self._on_change)
 
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.ticker = self.create_timer(p["control_period"], self._tick, clock=wall)
@@ -269,10 +274,12 @@ class SimBridge(Node):
         self.deadline.cancel()
         self.wall_start = time.monotonic()
         self.startup = None
+        # realtime: physics and the target wait for the first command (or startup_timeout)
+        self.holding = not self.lockstep and p["startup_timeout"] > 0
+        self.startup_deadline = time.monotonic() + p["startup_timeout"]
         if self.lockstep:
             self.ticker.cancel()
             self._publish_clock(self._sim_stamp())
-            self.startup_deadline = time.monotonic() + p["startup_timeout"]
             self.startup = self.create_timer(0.05, self._wait_for_peers, clock=wall)
         self.get_logger().info(
             f"{p['time_mode']} bridge: joints {self.world.joint_names}, control period "
@@ -315,6 +322,8 @@ class SimBridge(Node):
             )
             return
         self.latest = (tau, time.monotonic())
+        if self.holding:
+            self._release("first command")
         if not self.lockstep or self.awaiting is None:
             return
         if stamp is None and self.stamped_commands:
@@ -375,12 +384,25 @@ class SimBridge(Node):
 
     # --- realtime, and lockstep while paused ---
 
+    def _release(self, why: str) -> None:
+        """Realtime: end the start-up hold; physics follows the wall clock from now on."""
+        self.holding = False
+        self.wall_start = time.monotonic() - self.world.t
+        self.get_logger().info(f"{why}: physics starts")
+
     def _tick(self) -> None:
         tau = self._fresh_command()
         if self.lockstep:
             self._step(tau)
             self._publish(self._sim_stamp(), clock=True)
             self._finished()
+            return
+        if self.holding and time.monotonic() >= self.startup_deadline:
+            self.get_logger().warning("no command from a controller: starting anyway")
+            self._release("startup_timeout")
+        if self.holding:  # the arm and the target stay at t = 0, messages go on
+            self.k += 1
+            self._publish(self.get_clock().now().to_msg(), clock=False)
             return
         owed = round((time.monotonic() - self.wall_start) / self.world.dt) - self.world.steps
         limit = MAX_CATCH_UP * self.steps_per_period
