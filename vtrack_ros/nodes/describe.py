@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import re
+from pathlib import Path
 
 from vtrack_ros.cli import NODES
 from vtrack_ros.nodes.params import Param
@@ -32,9 +34,31 @@ def table(specs: tuple[Param, ...]) -> str:
     return "\n".join(rows)
 
 
+def node_table(node: str) -> str:
+    return table(importlib.import_module(NODES[node]).PARAMS)
+
+
+def with_tables(text: str) -> str:
+    """``text`` with every ``<!-- params:NODE -->`` ... ``<!-- /params:NODE -->`` block
+    replaced by the node's current table."""
+
+    def fill(m: re.Match) -> str:
+        return f"{m.group(1)}\n{node_table(m.group(2))}\n{m.group(3)}"
+
+    pattern = r"(<!-- params:(\w+) -->).*?(<!-- /params:\2 -->)"
+    return re.sub(pattern, fill, text, flags=re.DOTALL)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="vtrack params", description=__doc__.splitlines()[0])
-    parser.add_argument("node", choices=sorted(NODES))
+    parser.add_argument("node", nargs="?", choices=sorted(NODES))
+    parser.add_argument("--update", metavar="FILE", help="refresh the tables in a Markdown file")
     args = parser.parse_args(argv)
-    print(table(importlib.import_module(NODES[args.node]).PARAMS))
+    if args.update:
+        path = Path(args.update)
+        path.write_text(with_tables(path.read_text()))
+    elif args.node:
+        print(node_table(args.node))
+    else:
+        parser.error("name a node or --update FILE")
     return 0
