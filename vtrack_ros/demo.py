@@ -56,12 +56,12 @@ from rich.progress import BarColumn, Progress, SpinnerColumn, TextColumn, TimeEl
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from vtrack_ros import topics
-from vtrack_ros.analysis.bag import BagError, load
+from vtrack_ros.analysis.bag import BagError, Recording, load
 from vtrack_ros.analysis.plot import figure
 from vtrack_ros.analysis.report import markdown, summary, text
 from vtrack_ros.core.gains import CONTROLLER_TYPES
 from vtrack_ros.core.trajectories import KINDS
-from vtrack_ros.nodes.runtime import seconds
+from vtrack_ros.nodes.runtime import seconds, use_default_dds_profile
 from vtrack_ros.paths import config_path
 
 CONFIG_FILES = {"sim_bridge": "sim.yaml", "vision": "vision.yaml", "controller": "controller.yaml"}
@@ -227,8 +227,7 @@ def ros_environment() -> tuple[dict[str, str], int, bool]:
     """Environment of the nodes, its domain id and whether the user chose it."""
     env = dict(os.environ)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    # 768 kB frames at 100 Hz need Fast DDS's larger shm segment (see config/fastdds.xml)
-    env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(config_path("fastdds.xml")))
+    use_default_dds_profile(env)
     env["PYTHONUNBUFFERED"] = "1"
     env.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
     chosen = env.get("ROS_DOMAIN_ID", "").strip()
@@ -425,6 +424,7 @@ class RunResult:
     real_time_factor: float = math.nan
     startup_s: float = math.nan  # wall s until the bridge published
     run_wall_s: float = math.nan  # wall s of the run proper (first to last sample)
+    end_s: float | None = None  # sim time of the last period, when the run ended by itself
     failure: str | None = None
     interrupted: bool = False
     killed: list[str] = field(default_factory=list)
@@ -449,8 +449,10 @@ class Session:
         self.args, self.out, self.stop = args, out, stop
         self.env, self.domain, self.chosen = ros_environment()
         # the demo's own node discovers and transports like the nodes do
-        for key in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTRTPS_DEFAULT_PROFILES_FILE"):
-            os.environ.setdefault(key, self.env[key])
+        os.environ.setdefault(
+            "ROS_AUTOMATIC_DISCOVERY_RANGE", self.env["ROS_AUTOMATIC_DISCOVERY_RANGE"]
+        )
+        use_default_dds_profile()
         self.logdir = out / "logs"
         self.logdir.mkdir(parents=True, exist_ok=True)
         self.env.setdefault("ROS_LOG_DIR", str(self.logdir / "ros"))
@@ -550,7 +552,7 @@ class Session:
         if bridge.proc.returncode != 0:
             raise bridge.failure(f"exited with status {bridge.proc.returncode}")
         # the controller's answer to the last period, before the controller is stopped
-        end = monitor.last[1] if monitor.last else 0.0
+        end = result.end_s = monitor.last[1] if monitor.last else 0.0
         self.progress.update(self.task, description="finishing")
         return self.spin_until(
             lambda: monitor.error_stamp is not None and monitor.error_stamp >= end - 1e-9,
@@ -576,6 +578,15 @@ def configured(files: list[Path], node: str, key: str) -> Any:
     return value
 
 
+def missing_messages(rec: Recording, end_s: float, period: float) -> dict[str, int]:
+    """Lockstep: per topic that carries one message a period, how many of 0 .. end_s are not
+    in the bag (the bridge's joint states and ground truth, the controller's commands)."""
+    expected = round(end_s / period) + 1
+    per_period = (topics.JOINT_STATES, topics.GROUND_TRUTH, topics.EFFORT_COMMAND)
+    counts = {t: rec.counts.get(t, 0) for t in per_period}
+    return {t: expected - n for t, n in counts.items() if n != expected}
+
+
 def write_results(
     out: Path, args: argparse.Namespace, files: dict[str, list[Path]], run: RunResult
 ) -> dict[str, Any] | None:
@@ -589,12 +600,22 @@ def write_results(
     if rec.get("image_error") is None:
         print(f"vtrack demo: no results: {bag} holds no image error", file=sys.stderr)
         return None
-    s = summary(rec, args.settle)
+    settle = args.duration / 2 if args.settle is None else args.settle
+    s = summary(rec, settle)
     s.setdefault("control_periods_missed", None)
     trajectory = configured(files["sim_bridge"], "sim_bridge", "trajectory.kind")
     if trajectory == "csv":
         trajectory = Path(configured(files["sim_bridge"], "sim_bridge", "trajectory.csv")).name
+    complete = None
+    if run.end_s is not None and not args.realtime:
+        period = configured(files["sim_bridge"], "sim_bridge", "control_period")
+        missing = missing_messages(rec, run.end_s, period)
+        complete = not missing
+        for topic, n in missing.items():
+            what = f"{n} periods missing" if n > 0 else f"{-n} messages more than periods"
+            print(f"vtrack demo: warning: {topic}: {what} in the bag", file=sys.stderr)
     s.update(
+        recording_complete=complete,
         real_time_factor=run.real_time_factor,
         startup_wall_s=run.startup_s,
         run_wall_s=run.run_wall_s,
@@ -609,7 +630,7 @@ def write_results(
     (out / "summary.json").write_text(json.dumps(s, indent=2, allow_nan=False) + "\n")
     (out / "summary.md").write_text(markdown(s))
     title = f"vtrack demo: {s['controller']} controller, {s['trajectory']} ({s['time_mode']})"
-    figure(rec, args.settle, title).savefig(out / "figure.png", dpi=FIGURE_DPI)
+    figure(rec, settle, title).savefig(out / "figure.png", dpi=FIGURE_DPI)
     print(text(s))
     return s
 

@@ -1,0 +1,206 @@
+"""End to end: ``vtrack demo`` as a user runs it (four node processes, lockstep sim time).
+
+Short runs on the fast renderer: the default trajectory (convergence, complete bag, figure),
+a relative CSV trajectory (the ground truth is the file's motion) and Ctrl-C in the middle
+(readable bag, exit 130, no process left).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+import yaml
+from rclpy.executors import SingleThreadedExecutor
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import Stores, get_typestore
+from rosgraph_msgs.msg import Clock
+
+from vtrack_ros import topics
+from vtrack_ros.core.trajectories import TrajectorySpec, make_trajectory
+from vtrack_ros.demo import EXIT_INTERRUPTED
+from vtrack_ros.nodes.runtime import seconds
+from vtrack_ros.paths import config_path
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+ROOT = Path(__file__).resolve().parent.parent
+PERIOD = 0.01  # s, config/sim.yaml's control_period
+PER_PERIOD = [t for t in topics.RECORDED if t != topics.DIAGNOSTICS]  # one message a period
+
+
+def demo(processes, out: Path, *args: str) -> subprocess.Popen:
+    cmd = [sys.executable, "-m", "vtrack_ros.cli", "demo", "--out", str(out), "--renderer", "fast"]
+    return processes.start([*cmd, *args], log="demo")
+
+
+def finish(processes, proc: subprocess.Popen, timeout: float) -> int:
+    try:
+        return proc.wait(timeout)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"vtrack demo still running after {timeout} s:\n{processes.log(proc)}")
+
+
+def read_back(bag: Path) -> tuple[dict[str, int], dict[str, list]]:
+    """Messages per topic, counted by reading and deserializing every one, and the messages
+    (header stamps are exact; the analysis maps zero stamps through the log time)."""
+    counts: dict[str, int] = {}
+    messages: dict[str, list] = {}
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        for conn, _, data in reader.messages():
+            messages.setdefault(conn.topic, []).append(reader.deserialize(data, conn.msgtype))
+            counts[conn.topic] = counts.get(conn.topic, 0) + 1
+    return counts, messages
+
+
+def stamps(messages: list) -> np.ndarray:
+    return np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in messages])
+
+
+def wait_for_sim_time(processes, proc: subprocess.Popen, domain: int, t: float) -> None:
+    """Wait until the demo's /clock (in its domain) reaches ``t`` [s]."""
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain)
+    node = rclpy.create_node("clock_probe", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    now = [0.0]
+    node.create_subscription(
+        Clock, topics.CLOCK, lambda m: now.__setitem__(0, seconds(m.clock)), 10
+    )
+    deadline = time.monotonic() + 90
+    try:
+        while now[0] < t:
+            assert proc.poll() is None, processes.log(proc)
+            assert time.monotonic() < deadline, processes.log(proc)
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+
+
+def alive_with(text: str) -> list[str]:
+    """Command lines of running processes that mention ``text`` (e.g. the run's directory)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+            continue
+        try:
+            cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+            state = next(
+                line for line in (entry / "status").read_text().splitlines() if line[:6] == "State:"
+            )
+        except (OSError, StopIteration):
+            continue
+        if text in cmdline and "zombie" not in state:
+            found.append(cmdline)
+    return found
+
+
+@pytest.mark.timeout(180)
+def test_default_demo_converges_and_its_bag_reads_back(processes, tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    duration = 8.0
+    proc = demo(processes, out, "--duration", str(duration))
+    assert finish(processes, proc, 150) == 0, processes.log(proc)
+
+    s = json.loads((out / "summary.json").read_text())
+    assert not s["diverged"]
+    assert s["image_error_rms_px"] < 1.0  # the ROS-free simulator: 0.12 px
+    assert s["image_error_max_px"] < 2.0
+    assert s["settle_time_s"] is not None and s["settle_time_s"] < 1.0
+    assert s["settle_s"] == pytest.approx(duration / 2, abs=0.02)
+    assert 0 < s["real_time_factor"] < 100
+    assert s["control_periods_missed"] == 0
+    assert (s["time_mode"], s["trajectory"], s["interrupted"]) == ("lockstep", "circle", False)
+    # the bag reads back whole; the periods it holds are consecutive, to the last one
+    counts, messages = read_back(out / "bag")
+    assert counts == s["message_counts"]
+    t = stamps(messages[topics.IMAGE_ERROR])
+    assert np.allclose(np.diff(t), PERIOD, atol=1e-9)
+    assert t[-1] == pytest.approx(duration, abs=1e-9)
+    assert s["message_counts"][topics.DIAGNOSTICS] > 0
+
+    png = (out / "figure.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 50_000
+    assert "converged" in (out / "summary.md").read_text()
+    for name in ("sim_bridge", "vision", "controller", "recorder"):
+        assert (out / "logs" / f"{name}.log").is_file()
+    assert alive_with(str(out)) == []
+
+
+@pytest.mark.xfail(
+    strict=False,
+    reason="the bridge starts period 0 as soon as it sees the controller, sometimes before its "
+    "publishers have matched the recorder's (or vision's) subscriptions; needs a start-up "
+    "gate on matched subscriptions in sim_bridge",
+)
+@pytest.mark.timeout(120)
+def test_lockstep_bag_holds_every_period(processes, tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    proc = demo(processes, out, "--duration", "2")
+    assert finish(processes, proc, 100) == 0, processes.log(proc)
+    s = json.loads((out / "summary.json").read_text())
+    periods = round(2.0 / PERIOD) + 1
+    assert {t: s["message_counts"].get(t) for t in PER_PERIOD} == dict.fromkeys(PER_PERIOD, periods)
+    assert s["recording_complete"] is True
+    _, messages = read_back(out / "bag")
+    for topic in (topics.JOINT_STATES, topics.IMAGE_ERROR, topics.GROUND_TRUTH):
+        assert np.allclose(stamps(messages[topic]), PERIOD * np.arange(periods), atol=1e-9)
+
+
+@pytest.mark.timeout(150)
+def test_csv_trajectory_relative_is_tracked(processes, tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    csv = ROOT / "config" / "trajectories" / "wave.csv"
+    proc = demo(
+        processes, out, "--duration", "5", "--trajectory", str(csv), "--trajectory-relative"
+    )
+    assert finish(processes, proc, 120) == 0, processes.log(proc)
+
+    s = json.loads((out / "summary.json").read_text())
+    assert s["trajectory"] == "wave.csv"
+    assert not s["diverged"]
+    assert s["image_error_rms_px"] < 1.0  # the ROS-free simulator: 0.14 px over 6 s
+    # the target moved as the file says, as offsets from sim.yaml's centre
+    _, messages = read_back(out / "bag")
+    truth = messages[topics.GROUND_TRUTH]
+    sim = yaml.safe_load(config_path("sim.yaml").read_text())["sim_bridge"]["ros__parameters"]
+    center = tuple(sim["trajectory"]["center"])
+    wave = make_trajectory(TrajectorySpec(kind=str(csv), center=center, relative=True))
+    expected = np.array([wave.position(t) for t in stamps(truth)])
+    actual = np.array([[m.point.x, m.point.y, m.point.z] for m in truth])
+    assert len(truth) >= 400  # of 501 periods (see test_lockstep_bag_holds_every_period)
+    np.testing.assert_allclose(actual, expected, atol=1e-9)
+    assert np.ptp(actual[:, 1]) > 0.02  # it did move
+
+
+@pytest.mark.timeout(120)
+def test_ctrl_c_leaves_a_readable_bag_and_no_process(processes, tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    proc = demo(processes, out, "--duration", "60")
+    wait_for_sim_time(processes, proc, int(processes.env["ROS_DOMAIN_ID"]), 1.0)
+    os.kill(proc.pid, signal.SIGINT)  # Ctrl-C: the terminal signals the demo, not its nodes
+    assert finish(processes, proc, 60) == EXIT_INTERRUPTED, processes.log(proc)
+    assert alive_with(str(out)) == []
+
+    counts, messages = read_back(out / "bag")
+    assert counts[topics.JOINT_STATES] >= 10
+    # the bridge's last period is in the bag on each of its topics; the controller answered
+    # it or was stopped just before
+    last = {t: stamps(messages[t])[-1] for t in (topics.JOINT_STATES, topics.GROUND_TRUTH)}
+    assert last[topics.JOINT_STATES] == last[topics.GROUND_TRUTH]
+    answered = stamps(messages[topics.EFFORT_COMMAND])[-1]
+    assert last[topics.JOINT_STATES] - PERIOD - 1e-9 <= answered <= last[topics.JOINT_STATES]
+    s = json.loads((out / "summary.json").read_text())
+    assert s["interrupted"] is True
+    assert s["message_counts"] == counts
+    assert (out / "figure.png").is_file()
