@@ -167,3 +167,28 @@ def test_bad_parameters_exit_2_naming_the_parameter(processes, setting, named):
     proc = processes.node("sim_bridge", "-p", setting)
     assert proc.wait(20) == 2
     assert f"parameter '{named}'" in processes.log(proc)
+
+
+@pytest.mark.timeout(60)
+def test_realtime_mode_holds_the_arm_still_until_the_first_command(processes, probe_factory):
+    probe = probe_factory()  # subscribed from the start, commands only later
+    proc = processes.node("sim_bridge", *FAST, "-p", "time_mode:=realtime", "-p", "duration:=1.0")
+    probe.spin_until(lambda: len(probe.got[topics.JOINT_STATES]) >= 30, 30.0)
+    held = list(probe.got[topics.JOINT_STATES])
+    assert len(held) >= 30  # 0.3 s or more without a command
+    assert all(list(m.position) == pytest.approx([0.05, 0.0, 0.0], abs=1e-12) for m in held)
+    assert all(list(m.velocity) == [0.0, 0.0, 0.0] for m in held)  # no fall under gravity
+    start = make_trajectory(TrajectorySpec()).position(0.0).tolist()
+    truth = [[m.point.x, m.point.y, m.point.z] for m in probe.got[topics.GROUND_TRUTH]]
+    assert truth and all(p == pytest.approx(start) for p in truth)  # the target waits too
+
+    def push() -> bool:  # zero torque: once physics runs, joint 2 sags
+        probe.array.publish(Float64MultiArray(data=[0.0, 0.0, 0.0]))
+        return probe.got[topics.JOINT_STATES][-1].position[1] > 0.01
+
+    probe.spin_until(push, 20.0)
+    probe.spin_while_running(proc, 30.0)
+    log = processes.log(proc)
+    assert proc.returncode == 0, log
+    assert "first command: physics starts" in log
+    assert probe.got[topics.JOINT_STATES][-1].position[1] > 0.01
