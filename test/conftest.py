@@ -102,3 +102,16 @@ def probe_factory(ros_env: dict[str, str]) -> Iterator:
     yield make
     for p in probes:
         p.close()
+
+
+@pytest.fixture
+def context() -> Iterator[object]:
+    """An rclpy context of its own in this process's domain, shut down after the test."""
+    import rclpy
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        yield ctx
+    finally:
+        rclpy.try_shutdown(context=ctx)

@@ -26,6 +26,14 @@ BRIDGE_TOPICS = (
 )
 
 
+def spin_until(executor, condition: Callable[[], bool], timeout: float) -> bool:
+    """Spin ``executor`` until ``condition()`` holds or ``timeout`` s pass; the condition."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end and not condition():
+        executor.spin_once(timeout_sec=0.01)
+    return condition()
+
+
 def message_class(type_name: str) -> type:
     """``sensor_msgs/msg/JointState`` -> the message class."""
     package, _, name = type_name.split("/")
@@ -71,10 +79,8 @@ class Probe:
 
         return record
 
-    def spin_until(self, done: Callable[[], bool], timeout: float) -> None:
-        end = time.monotonic() + timeout
-        while not done() and time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.05)
+    def spin_until(self, done: Callable[[], bool], timeout: float) -> bool:
+        return spin_until(self.executor, done, timeout)
 
     def wait_for_publishers(self, *names: str, timeout: float = 30.0) -> None:
         """Spin until every recorded topic ``names`` has a matched publisher (so none of its

@@ -4,7 +4,6 @@ fault, runtime gains, malformed messages, parameter files."""
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterator
 
 import numpy as np
 import pytest
@@ -14,6 +13,7 @@ from geometry_msgs.msg import PointStamped, Vector3Stamped
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from ros_probe import spin_until
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, JointState
 from std_msgs.msg import Float64MultiArray
@@ -99,23 +99,6 @@ class Peer:
 
     def events(self) -> list[str]:
         return [kv.value for s in self.statuses() for kv in s.values if kv.key == "event"]
-
-
-def spin_until(executor, condition: Callable[[], bool], timeout: float) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end and not condition():
-        executor.spin_once(timeout_sec=0.01)
-    return condition()
-
-
-@pytest.fixture
-def context() -> Iterator[object]:
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    try:
-        yield ctx
-    finally:
-        rclpy.try_shutdown(context=ctx)
 
 
 def start(context, **params) -> tuple[ControllerNode, Peer, SingleThreadedExecutor]:

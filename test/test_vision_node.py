@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import time
-from collections.abc import Callable, Iterator
-
 import numpy as np
 import pytest
 import rclpy
@@ -14,6 +11,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from ros_probe import spin_until
 from sensor_msgs.msg import Image
 
 from vtrack_ros import topics
@@ -55,23 +53,6 @@ class Peer:
 
     def statuses(self):
         return [s for d in self.diagnostics for s in d.status if s.name == "vtrack/vision"]
-
-
-def spin_until(executor, condition: Callable[[], bool], timeout: float) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end and not condition():
-        executor.spin_once(timeout_sec=0.02)
-    return condition()
-
-
-@pytest.fixture
-def context() -> Iterator[object]:
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    try:
-        yield ctx
-    finally:
-        rclpy.try_shutdown(context=ctx)
 
 
 @pytest.mark.timeout(60)
