@@ -92,6 +92,4 @@ def test_the_arm_settles_after_every_step_of_the_target():
     result = simulate.run(settings, GAINS)
     error = np.linalg.norm(result.dy, axis=1)
     for t_step in (0.0, 4.0, 8.0, 12.0, 16.0):
-        assert error[round((t_step + 1.5) * 100)] < 1.0, (
-            f"not settled after the step at {t_step} s"
-        )
+        assert error[round((t_step + 1.5) * 100)] < 1.0, f"not settled after the step at {t_step} s"
