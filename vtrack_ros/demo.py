@@ -252,7 +252,7 @@ class NodeProcess:
     name: str
     proc: subprocess.Popen
     log: Path
-    _file: IO[str] = field(repr=False)
+    output: IO[str] = field(repr=False)
 
     @classmethod
     def start(cls, name: str, files: list[Path], env: dict[str, str], logdir: Path) -> NodeProcess:
@@ -288,22 +288,23 @@ class NodeProcess:
                 os.killpg(self.proc.pid, sig)
 
 
-def stop_all(nodes: dict[str, NodeProcess], quick: bool = False) -> list[str]:
-    """Stop the nodes group by group (:data:`STOP_ORDER`); the names that had to be killed."""
+def stop_all(nodes: dict[str, NodeProcess], hurry: Callable[[], bool]) -> list[str]:
+    """Stop the nodes group by group (:data:`STOP_ORDER`): SIGINT, SIGKILL after
+    :data:`STOP_TIMEOUT` (or at once when ``hurry()``); returns the names that were killed."""
     killed = []
     for group in STOP_ORDER:
         members = [nodes[n] for n in group if n in nodes]
         for node in members:
             node.signal(signal.SIGINT)
-        deadline = time.monotonic() + (0.5 if quick else STOP_TIMEOUT)
+        deadline = time.monotonic() + STOP_TIMEOUT
+        while any(n.running() for n in members) and time.monotonic() < deadline and not hurry():
+            time.sleep(0.05)
         for node in members:
-            try:
-                node.proc.wait(max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
+            if node.running():
                 node.signal(signal.SIGKILL)
-                node.proc.wait()
                 killed.append(node.name)
-            node._file.close()
+            node.proc.wait()
+            node.output.close()
     return killed
 
 
@@ -518,7 +519,7 @@ class Session:
             result.real_time_factor = monitor.real_time_factor()
             if monitor.first and monitor.last:
                 result.run_wall_s = monitor.last[0] - monitor.first[0]
-            result.killed = stop_all(self.nodes, quick=self.stop.count > 1)
+            result.killed = stop_all(self.nodes, hurry=lambda: self.stop.count > 1)
             self.executor.shutdown()
             monitor.destroy_node()
             rclpy.try_shutdown(context=self.context)
@@ -669,7 +670,7 @@ def main(argv: list[str] | None = None) -> int:
     if result.failure:
         print(f"vtrack demo: {result.failure}", file=sys.stderr)
     if result.killed:
-        print(f"vtrack demo: killed after {STOP_TIMEOUT:g} s: {', '.join(result.killed)}")
+        print(f"vtrack demo: had to kill {', '.join(result.killed)}", file=sys.stderr)
     s = write_results(out, args, files, result)
     print(f"vtrack demo: results in {out}")
     if result.failure:
