@@ -19,8 +19,10 @@ Time modes (``time_mode``):
   warning. Before period 0 the bridge waits (up to ``startup_timeout``) until a command
   publisher and a joint-state subscriber are connected.
 - ``realtime``: a wall-clock timer at the control period; physics follows the wall clock
-  (catching up at most 5 periods, else it drops the backlog with a warning), the latest
-  command is applied (zero torque once it is older than ``command_timeout``), messages are
+  (catching up at most 5 periods, else it drops the backlog with a warning); a command acts
+  from the physics step at which it was received until the next one (as on hardware: not
+  before it arrived, and not only from the next period; zero torque once the command in
+  force is older than ``command_timeout``), messages are
   stamped with the wall clock and no /clock is published, as with hardware. Until the first
   valid command arrives (or ``startup_timeout`` passes) the arm is held at
   ``initial_positions`` and the target at its t = 0 position: the bridge publishes every
@@ -251,6 +253,8 @@ class SimBridge(Node):
         self.k = 0  # control periods done
         self.awaiting: TimeMsg | None = None  # lockstep: stamp of the period waiting for a command
         self.latest: tuple[np.ndarray, float] | None = None  # command, wall receive time
+        self.arrivals: list[tuple[np.ndarray, float]] = []  # realtime: since the last tick
+        self.held: tuple[np.ndarray, float] | None = None  # realtime: command in force
         self.stamped_commands = False  # a JointState command came: arrays no longer answer
         self.finished = False  # ``duration`` reached
         self.camera_info = self._camera_info()
@@ -322,6 +326,8 @@ class SimBridge(Node):
             )
             return
         self.latest = (tau, time.monotonic())
+        if not self.lockstep:
+            self.arrivals.append(self.latest)
         if self.holding:
             self._release("first command")
         if not self.lockstep or self.awaiting is None:
@@ -391,9 +397,8 @@ class SimBridge(Node):
         self.get_logger().info(f"{why}: physics starts")
 
     def _tick(self) -> None:
-        tau = self._fresh_command()
         if self.lockstep:
-            self._step(tau)
+            self._step(self._fresh_command())
             self._publish(self._sim_stamp(), clock=True)
             self._finished()
             return
@@ -404,7 +409,8 @@ class SimBridge(Node):
             self.k += 1
             self._publish(self.get_clock().now().to_msg(), clock=False)
             return
-        owed = round((time.monotonic() - self.wall_start) / self.world.dt) - self.world.steps
+        now = time.monotonic()
+        owed = round((now - self.wall_start) / self.world.dt) - self.world.steps
         limit = MAX_CATCH_UP * self.steps_per_period
         if owed > limit:
             self.get_logger().warning(
@@ -413,11 +419,29 @@ class SimBridge(Node):
             )
             self.wall_start += (owed - limit) * self.world.dt
             owed = limit
-        if owed > 0:
-            self.world.step(tau, owed * self.world.dt)
+        self._physics_until(self.world.steps + owed, now)
         self.k += 1
         self._publish(self.get_clock().now().to_msg(), clock=False)
         self._finished()
+
+    def _physics_until(self, due: int, now: float) -> None:
+        """Realtime: physics up to step ``due``, each command received since the last tick
+        from the step of its arrival on (the delay is the controller's, at most a period)."""
+        dt = self.world.dt
+        for tau, received in self.arrivals:
+            n = min(round((received - self.wall_start) / dt), due) - self.world.steps
+            if n > 0:
+                self.world.step(self._held_torque(received), n * dt)
+            self.held = (tau, received)
+        self.arrivals.clear()
+        if due > self.world.steps:
+            self.world.step(self._held_torque(now), (due - self.world.steps) * dt)
+
+    def _held_torque(self, at: float) -> np.ndarray:
+        """Realtime: the command in force at wall time ``at``; zero once it is too old."""
+        if self.held is not None and at - self.held[1] <= self.params["command_timeout"]:
+            return self.held[0]
+        return np.zeros(len(self.world.joint_names))
 
     def _fresh_command(self) -> np.ndarray:
         if self.latest is not None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -10,6 +11,8 @@ from rcl_interfaces.msg import ParameterType, ParameterValue
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from sim_bridge.node import SimBridge
+from sim_bridge.world import World
 from vtrack_ros import topics
 from vtrack_ros.core.trajectories import TrajectorySpec, make_trajectory
 from vtrack_ros.nodes.runtime import seconds
@@ -192,3 +195,29 @@ def test_realtime_mode_holds_the_arm_still_until_the_first_command(processes, pr
     assert proc.returncode == 0, log
     assert "first command: physics starts" in log
     assert probe.got[topics.JOINT_STATES][-1].position[1] > 0.01
+
+
+@pytest.mark.filterwarnings("ignore:link link1. URDF inertia")
+def test_realtime_command_acts_from_the_physics_step_it_arrived_at():
+    """Realtime physics over one 10 ms tick: the held command for the 4 steps before a
+    command arrived at 4.3 ms, that command for the other 6 (not for all 10, as if it had
+    come before the period began; nor only from the next tick)."""
+    old, new = np.array([0.0, -0.3, 0.0]), np.array([0.5, 0.2, -0.1])
+    with World() as world, World() as reference:
+        bridge = SimpleNamespace(
+            world=world, wall_start=100.0, params={"command_timeout": 0.1},
+            held=(old, 99.999), arrivals=[(new, 100.0043)],
+        )  # fmt: skip
+        bridge._held_torque = lambda at: SimBridge._held_torque(bridge, at)
+        SimBridge._physics_until(bridge, 10, 100.0101)
+        reference.step(old, 0.004)
+        reference.step(new, 0.006)
+        q, dq, tau = world.state()
+        q_ref, dq_ref, _ = reference.state()
+        assert world.steps == 10 and bridge.arrivals == [] and bridge.held[0] is new
+        assert list(tau) == list(new)
+        assert np.array_equal(q, q_ref) and np.array_equal(dq, dq_ref)
+        reference.step(new, 0.010)  # no command within command_timeout: zero torque
+        SimBridge._physics_until(bridge, 20, 100.2)
+        assert list(world.state()[2]) == [0.0, 0.0, 0.0]
+        assert not np.array_equal(world.state()[0], reference.state()[0])
