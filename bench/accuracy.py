@@ -11,13 +11,13 @@ between markers, with the date and the machine's CPU. Also checks the issue's go
 from __future__ import annotations
 
 import argparse
-import platform
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
-from datetime import date
 from pathlib import Path
+
+from results import load_average, machine, write_section
 
 from vtrack_ros.core.gains import CONTROLLER_TYPES
 from vtrack_ros.core.trajectories import TrajectorySpec
@@ -62,16 +62,6 @@ def one(args: tuple[str, str, dict, str, float, str | None]) -> dict:
     summary = run(settings, gains).summary
     return {"cell": cell, "factor": factor, "controller": controller,
             "wall_s": time.perf_counter() - t0, **summary}  # fmt: skip
-
-
-def cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
 
 
 def fmt(x: float | None, digits: int = 2) -> str:
@@ -121,18 +111,6 @@ def goals(rows: list[dict]) -> list[str]:
     return out
 
 
-def write(path: Path, text: str) -> None:
-    start, end = "<!-- accuracy:start -->", "<!-- accuracy:end -->"
-    old = path.read_text() if path.exists() else "# Results\n\n"
-    block = f"{start}\n{text}\n{end}"
-    if start in old:
-        new = old[: old.index(start)] + block + old[old.index(end) + len(end) :]
-    else:
-        new = old.rstrip() + "\n\n" + block + "\n"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(new)
-
-
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("--jobs", type=int, default=2)
@@ -145,7 +123,7 @@ def main(argv: list[str] | None = None) -> int:
         for c, f, ch in CELLS
         for ctrl in CONTROLLER_TYPES
     ]
-    t0 = time.perf_counter()
+    t0, load0 = time.perf_counter(), load_average()
     with ProcessPoolExecutor(args.jobs) as pool:
         rows = []
         for i, row in enumerate(pool.map(one, jobs), 1):
@@ -156,7 +134,8 @@ def main(argv: list[str] | None = None) -> int:
     text = "\n".join([
         "## Accuracy and robustness (ROS-free simulator)",
         "",
-        f"{date.today().isoformat()}, {cpu_name()}, {args.jobs} processes, {wall:.0f} s wall. "
+        f"{machine()}, {args.jobs} processes, {wall:.0f} s wall, load average (1/5/15 min) "
+        f"{load0} at the start, {load_average()} at the end. "
         f"`python bench/accuracy.py`: each run {args.duration:g} s at 100 Hz control, 1 kHz "
         f"plant; errors over t ≥ {args.duration / 2:g} s; one factor changed at a time from the "
         "reference cell (4 cm, 0.3 Hz circle at 0.45 m, exact parameters, x̂(0) on the first ray "
@@ -169,7 +148,7 @@ def main(argv: list[str] | None = None) -> int:
         *goals(rows),
     ])  # fmt: skip
     print(text)
-    write(Path(args.out), text)
+    write_section(Path(args.out), "accuracy", text)
     return 0
 
 

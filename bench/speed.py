@@ -1,0 +1,321 @@
+"""Speed figures of issue 7, one command: ``python bench/speed.py``.
+
+    python bench/speed.py [--steps 2000] [--frames 300] [--demo 20] [--jitter 60]
+                          [--out docs/results.md] [--runs runs/bench-speed]
+
+Prints and writes into the results file (between the ``speed`` markers), with the date, the
+CPU and the load average at the start and the end (other programs share the machine):
+
+- core step time p50/p99 per controller, 3-DOF arm and 6-DOF UR5
+  (``bench/controller_speed.py``: ``bench_core``);
+- vision ms per frame at 640x400 and 1280x800, prediction window and full image, and the
+  vision node's latency (``bench/vision_speed.py``);
+- renderer frames/s, physics steps/s, real-time factor of the world and of the bridge node
+  in lockstep (``bench/bridge_speed.py``);
+- ``vtrack demo`` in lockstep (``--demo`` sim s): its real-time factor (summary.json), and
+  the peak memory (VmHWM) of each node process, sampled from /proc by command line;
+- ``vtrack demo --realtime`` (``--jitter`` sim s): the period of the controller's 100 Hz
+  loop from /vtrack/timing in its bag (p50, p99, max, missed periods), its peak memory,
+  and whether it tracked.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+import bridge_speed  # noqa: E402
+import controller_speed  # noqa: E402
+import vision_speed  # noqa: E402
+from results import load_average, machine, write_section  # noqa: E402
+
+from sim_bridge.world import ImageOptions  # noqa: E402
+from vtrack_ros.analysis.bag import BagError, load  # noqa: E402
+from vtrack_ros.analysis.metrics import periods_missed  # noqa: E402
+from vtrack_ros.core.gains import CONTROLLER_TYPES  # noqa: E402
+from vtrack_ros.nodes.runtime import use_default_dds_profile  # noqa: E402
+
+PERIOD = 0.01  # s, the controller's 100 Hz loop
+GOAL_FPS, GOAL_BRIDGE_RTF = 300.0, 3.0  # issue 3
+DEMO_TIMEOUT = 600.0  # wall s for one demo run
+
+
+def num(x: float | None, digits: int = 2) -> str:
+    return "—" if x is None else f"{x:.{digits}f}"
+
+
+def shown(path: Path) -> str:
+    """``path`` relative to the repository when inside it."""
+    return str(path.relative_to(ROOT)) if path.is_relative_to(ROOT) else str(path)
+
+
+def table(header: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows])
+
+
+# --- the parts measured by the other benches ---------------------------------------------
+
+
+def core(steps: int) -> tuple[str, list[str]]:
+    rows, goals = [], []
+    g50, g99 = controller_speed.GOAL_MEDIAN_MS, controller_speed.GOAL_P99_MS
+    for robot in controller_speed.ROBOTS:
+        for controller in CONTROLLER_TYPES:
+            step_s, period_s = controller_speed.bench_core(robot, controller, steps)
+            (s50, s99), (p50, p99) = (controller_speed.ms(x[10:]) for x in (step_s, period_s))
+            ok = s50 <= g50 and s99 <= g99
+            rows.append([robot, controller, f"{s50:.3f}", f"{s99:.3f}", f"{p50:.3f}",
+                         f"{p99:.3f}", "met" if ok else "**not met**"])  # fmt: skip
+            if robot == "arm3dof":
+                goals.append((controller, s50, s99, ok))
+    bad = [f"{c} ({a:.3f}/{b:.3f} ms)" for c, a, b, ok in goals if not ok]
+    worst50, worst99 = max(g[1] for g in goals), max(g[2] for g in goals)
+    verdict = "met" if not bad else "NOT met: " + ", ".join(bad)
+    head = ["robot", "controller", "step p50 ms", "step p99 ms", "rates+step p50 ms",
+            "rates+step p99 ms", f"goal ≤ {g50}/{g99} ms"]  # fmt: skip
+    text = (
+        f"Core step (`TrackingController.step`; rates+step adds the node's `FeatureRates.at`), "
+        f"{steps} periods on a moving target seen from a moving arm:\n\n" + table(head, rows)
+    )
+    return text, [
+        f"- issue 5, core step ≤ {g50} ms p50 and ≤ {g99} ms p99 (3-DOF, every controller): "
+        f"{verdict} (slowest p50 {worst50:.3f} ms, p99 {worst99:.3f} ms)"
+    ]
+
+
+def vision(frames: int, node_seconds: float) -> tuple[str, list[str]]:
+    rows = [r for r in vision_speed.detector_rows(frames) if r[2] == "rgb8"]
+    out = [[size, diam, mode, med, p99] for size, diam, _, mode, med, p99, _ in rows]
+    inside, trip, sent, got = vision_speed.node_latency(node_seconds, 100.0)
+    (i50, i99), (t50, t99) = vision_speed.percentiles(inside), vision_speed.percentiles(trip)
+    goals = []
+    for mode, goal in vision_speed.GOALS.items():
+        worst = max(float(r[4]) for r in rows if r[0] == "640x400" and r[3] == mode)
+        verdict = "met" if worst <= goal else "NOT met"
+        goals.append(f"{mode} ≤ {goal:g} ms: {verdict} ({worst:.3f} ms)")
+    text = (
+        f"Vision, detector per frame (rgb8, red target on texture, noise σ = 5, {frames} "
+        "frames a row; window = the node's prediction window):\n\n"
+        + table(["image", "target diameter px", "search", "median ms", "p99 ms"], out)
+        + f"\n\nVision node in-process, 640x400 at 100 Hz for {node_seconds:g} s: {got} "
+        f"features of {sent} images; callback → publish {i50:.3f} ms median ({i99:.3f} p99), "
+        f"publish → feature received {t50:.3f} ms median ({t99:.3f} p99)."
+    )
+    return text, ["- issue 4, vision at 640x400 (median, worst target size): " + "; ".join(goals)]
+
+
+def bridge(seconds: float) -> tuple[str, list[str]]:
+    fast = bridge_speed.renderer_fps("fast", 2000)
+    rtf, timeouts = bridge_speed.bridge_rtf(seconds, False)
+    rtf_img, timeouts_img = bridge_speed.bridge_rtf(seconds, True)
+    rows = [
+        ["fast renderer [frames/s]", f"{fast:.0f}"],
+        ["fast renderer + noise σ 3 [frames/s]",
+         f"{bridge_speed.renderer_fps('fast', 1000, ImageOptions(noise_sigma=3.0)):.0f}"],
+        ["fast renderer + motion blur [frames/s]",
+         f"{bridge_speed.renderer_fps('fast', 1000, ImageOptions(motion_blur=True)):.0f}"],
+        ["TinyRenderer, whole scene [frames/s]", f"{bridge_speed.renderer_fps('tiny', 40):.0f}"],
+        ["physics steps/s (3 joints, armature)", f"{bridge_speed.physics_rate(5000):.0f}"],
+        ["world alone, 1 kHz physics + 100 frames/s [× real time]",
+         f"{bridge_speed.world_rtf(seconds):.1f}"],
+        ["bridge node, lockstep, zero responder [× real time]", f"{rtf:.1f} ({timeouts} timeouts)"],
+        ["bridge node, lockstep, + image subscriber [× real time]",
+         f"{rtf_img:.1f} ({timeouts_img} timeouts)"],
+    ]  # fmt: skip
+    text = f"Bridge (640x400, 1 kHz physics, 10 ms period; node runs {seconds:g} sim s):\n\n"
+    text += table(["what", "value"], rows)
+    return text, [
+        f"- issue 3, fast renderer ≥ {GOAL_FPS:g} frames/s: "
+        f"{'met' if fast >= GOAL_FPS else 'NOT met'} ({fast:.0f}); bridge ≥ {GOAL_BRIDGE_RTF:g}× "
+        f"real time in lockstep (with the image subscriber): "
+        f"{'met' if rtf_img >= GOAL_BRIDGE_RTF else 'NOT met'} ({rtf_img:.1f}×)"
+    ]
+
+
+# --- whole demo runs ---------------------------------------------------------------------
+
+
+class PeakMemory(threading.Thread):
+    """Peak resident memory (VmHWM) [MiB] per process of one demo run, sampled from /proc.
+
+    A node process is one whose command line has ``vtrack_ros.cli node NAME`` and the run's
+    out directory (its params.yaml); the demo's own process is ``pid``.
+    """
+
+    def __init__(self, out: Path, pid: int, period: float = 0.25) -> None:
+        super().__init__(daemon=True)
+        self.marker, self.pid, self.period = str(out), pid, period
+        self.peak: dict[str, float] = {}
+        self.done = threading.Event()
+
+    def run(self) -> None:
+        while not self.done.is_set():
+            self.sample()
+            self.done.wait(self.period)
+
+    def sample(self) -> None:
+        for proc in Path("/proc").iterdir():
+            if not proc.name.isdigit():
+                continue
+            try:
+                args = (proc / "cmdline").read_bytes().decode(errors="replace").split("\0")
+                status = (proc / "status").read_text()
+            except OSError:
+                continue
+            if int(proc.name) == self.pid:
+                name = "demo (orchestrator)"
+            elif "node" in args and any(self.marker in a for a in args):
+                name = args[args.index("node") + 1]
+            else:
+                continue
+            for line in status.splitlines():
+                if line.startswith("VmHWM:"):
+                    mib = int(line.split()[1]) / 1024
+                    self.peak[name] = max(self.peak.get(name, 0.0), mib)
+
+    def stop(self) -> dict[str, float]:
+        self.done.set()
+        self.join()
+        self.sample()
+        return self.peak
+
+
+def run_demo(out: Path, options: list[str]) -> tuple[dict[str, Any] | None, dict[str, float], int]:
+    """(summary.json or None, peak MiB per process, exit status) of one ``vtrack demo``."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    cmd = [sys.executable, "-m", "vtrack_ros.cli", "demo", "--out", str(out), *options]
+    path = os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
+    env = dict(os.environ, PYTHONPATH=path)
+    with open(f"{out}.log", "w") as log:
+        proc = subprocess.Popen(cmd, env=env, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT)
+        memory = PeakMemory(out, proc.pid)
+        memory.start()
+        try:
+            status = proc.wait(DEMO_TIMEOUT)
+        except subprocess.TimeoutExpired:
+            proc.terminate()
+            status = proc.wait(30)
+        peak = memory.stop()
+    summary = out / "summary.json"
+    return (json.loads(summary.read_text()) if summary.exists() else None), peak, status
+
+
+def jitter(bag: Path) -> tuple[np.ndarray, int] | None:
+    """Periods [ms] of the controller's loop in a recorded run and the periods missed."""
+    try:
+        timing = load(bag).get("timing")
+    except BagError:
+        return None
+    if timing is None:
+        return None
+    period = timing.v[:, 1]
+    period = period[np.isfinite(period) & (period > 0)]
+    return 1e3 * period, periods_missed(period, PERIOD)
+
+
+def demos(runs: Path, demo_s: float, jitter_s: float) -> tuple[str, list[str]]:
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    lock_out, rt_out = runs / f"{stamp}-lockstep", runs / f"{stamp}-realtime"
+    lock, lock_mem, lock_status = run_demo(lock_out, ["--duration", f"{demo_s:g}"])
+    rt, rt_mem, rt_status = run_demo(rt_out, ["--realtime", "--duration", f"{jitter_s:g}"])
+    lines = []
+    if lock is not None:
+        lines.append(
+            f"`vtrack demo --duration {demo_s:g}` (lockstep, paper controller, 0.3 Hz circle; "
+            f"exit {lock_status}): real-time factor **{num(lock['real_time_factor'])}** "
+            f"({num(lock['run_wall_s'], 1)} s wall for the run, "
+            f"{num(lock['startup_wall_s'], 1)} s start-up), image error "
+            f"{num(lock['image_error_rms_px'], 3)} px RMS / {num(lock['image_error_max_px'])} "
+            f"px max after {num(lock['settle_s'], 1)} s, bag "
+            f"complete: {lock['recording_complete']}. Run: `{shown(lock_out)}`."
+        )
+    else:
+        lines.append(f"`vtrack demo` (lockstep) wrote no summary (exit {lock_status}).")
+    periods = jitter(rt_out / "bag")
+    if periods is not None and len(periods[0]):
+        p, missed = periods
+        tracked = (
+            "no summary"
+            if rt is None
+            else (
+                f"{'**diverged**' if rt['diverged'] else 'tracked'}, image error "
+                f"{num(rt['image_error_rms_px'])} px RMS after {num(rt['settle_s'], 1)} s"
+            )
+        )
+        stats = [f"{x:.3f}" for x in (np.median(p), np.percentile(p, 99), p.max())]
+        stats.append(str(missed))
+        lines += [
+            "",
+            f"Real-time mode, `vtrack demo --realtime --duration {jitter_s:g}` (exit "
+            f"{rt_status}; {tracked}): period of the controller's 100 Hz timer over "
+            f"{len(p)} periods (/vtrack/timing):",
+            "",
+            table(["p50 ms", "p99 ms", "max ms", "missed periods"], [stats]),
+        ]
+    else:
+        lines += ["", f"`vtrack demo --realtime` recorded no controller timing (exit {rt_status})."]
+    names = sorted(set(lock_mem) | set(rt_mem))
+    rows = [[n, num(lock_mem.get(n), 0), num(rt_mem.get(n), 0)] for n in names]
+    lines += ["", "Peak memory (VmHWM) of each process of the demo runs:", ""]
+    lines.append(table(["process", "lockstep MiB", "realtime MiB"], rows))
+    goals = []
+    if lock is not None:
+        goals.append(f"- demo real-time factor in lockstep: {num(lock['real_time_factor'])}")
+    return "\n".join(lines), goals
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--steps", type=int, default=2000, help="core periods per controller")
+    p.add_argument("--frames", type=int, default=300, help="frames per detector row")
+    p.add_argument("--bridge", type=float, default=5.0, help="sim s per bridge RTF run")
+    p.add_argument("--demo", type=float, default=20.0, help="sim s of the lockstep demo")
+    p.add_argument("--jitter", type=float, default=60.0, help="s of the realtime demo")
+    p.add_argument("--out", default=str(ROOT / "docs/results.md"))
+    p.add_argument("--runs", default=str(ROOT / "runs/bench-speed"), help="demo out dirs")
+    args = p.parse_args(argv)
+    os.environ.setdefault("ROS_DOMAIN_ID", str(200 + os.getpid() % 30))
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    use_default_dds_profile()
+    t0, load0 = time.perf_counter(), load_average()
+    parts, goals = [], []
+    for name, measure in (
+        ("core step", lambda: core(args.steps)),
+        ("vision", lambda: vision(args.frames, 5.0)),
+        ("bridge", lambda: bridge(args.bridge)),
+        ("demo runs", lambda: demos(Path(args.runs).resolve(), args.demo, args.jitter)),
+    ):
+        print(f"[{time.perf_counter() - t0:5.0f} s] {name} ...", file=sys.stderr, flush=True)
+        text, g = measure()
+        parts.append(text)
+        goals += g
+    wall = time.perf_counter() - t0
+    goals.append(f"- issue 7 time budget (< 30 min, aim 15): this bench took {wall / 60:.1f} min")
+    text = "\n\n".join([
+        "## Speed",
+        f"{machine()}; `python bench/speed.py` took {wall:.0f} s wall; load average "
+        f"(1/5/15 min) {load0} at the start, {load_average()} at the end (other programs "
+        "shared the machine: wall-clock figures are upper bounds of an idle machine's).",
+        *parts,
+        "Goals:\n\n" + "\n".join(goals),
+    ])  # fmt: skip
+    print(text)
+    write_section(Path(args.out), "speed", text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
