@@ -336,3 +336,18 @@ def test_gaps_are_not_drawn_across() -> None:
     np.testing.assert_allclose(tg, [0.0, 0.1, 0.2, 0.6, 1.0, 1.1])
     assert np.isnan(vg[3, 0]) and np.nansum(vg) == v.sum()
     assert len(plot.gapped(t[:3], v[:3])[0]) == 3  # even steps: nothing inserted
+
+
+def test_a_zero_stamp_is_time_zero_in_a_stamped_topic(tmp_path: Path) -> None:
+    """A sim-time run starts at t = 0: its first sample is not placed by its log time."""
+    v3s = "geometry_msgs/msg/Vector3Stamped"
+    with Writer(tmp_path / "b", version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        c = w.add_connection(topics.IMAGE_ERROR, v3s, typestore=TS)
+        for i in range(5):
+            v = TS.types["geometry_msgs/msg/Vector3"](10.0 - i, 0.0, 0.0)
+            # on the recorder's sim clock; period 0's message arrived when the clock was at 0.05 s
+            log = 50_000_000 if i == 0 else i * 10_000_000 + 1_000_000
+            w.write(c, log, TS.serialize_cdr(_stamped(v3s, 0.01 * i, vector=v), v3s))
+    err = load(tmp_path / "b").series["image_error"]
+    np.testing.assert_allclose(err.t, [0.0, 0.01, 0.02, 0.03, 0.04], atol=1e-9)
+    assert err.v[0, 0] == 10.0

@@ -149,13 +149,12 @@ def _stamp(msg: Any) -> float:
     header = getattr(msg, "header", None)
     if header is None:
         return np.nan
-    s = header.stamp.sec + 1e-9 * header.stamp.nanosec
-    return s if s != 0 else np.nan
+    return header.stamp.sec + 1e-9 * header.stamp.nanosec
 
 
 def _clock_map(log: np.ndarray, stamp: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
     """Log time [ns] -> stamp time [s], from pairs of both; slope 1 beyond the pairs."""
-    ok = np.isfinite(stamp)
+    ok = np.isfinite(stamp) & (stamp > 0)  # a zero stamp may be an unset header
     if not ok.any():
         return lambda x: 1e-9 * np.asarray(x, dtype=float)
     order = np.argsort(log[ok], kind="stable")
@@ -249,7 +248,11 @@ def load(path: str | Path, remap: Mapping[str, str] | None = None) -> Recording:
     clock = _clock_map(np.array(raw.log, dtype=np.int64), np.array(raw.stamp))
 
     def times(log: list[int], stamp: list[float]) -> np.ndarray:
+        """Stamps where the topic is stamped (t = 0 is a stamp in a sim-time run), else the
+        log time on the stamp clock (a topic whose headers are all zero is unstamped)."""
         s = np.array(stamp, dtype=float)
+        if not np.any(s > 0):
+            s = np.where(s == 0, np.nan, s)
         return np.where(np.isfinite(s), s, clock(np.array(log, dtype=np.int64)))
 
     t_of = {name: times(r.log, r.stamp) for name, r in raw.rows.items() if r.rows}
