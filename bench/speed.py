@@ -22,14 +22,10 @@ CPU and the load average at the start and the end (other programs share the mach
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -39,6 +35,7 @@ sys.path.insert(0, str(ROOT))
 import bridge_speed  # noqa: E402
 import controller_speed  # noqa: E402
 import vision_speed  # noqa: E402
+from demo_run import run_demo, shown  # noqa: E402
 from results import load_average, machine, write_section  # noqa: E402
 
 from sim_bridge.world import ImageOptions  # noqa: E402
@@ -49,16 +46,10 @@ from vtrack_ros.nodes.runtime import use_default_dds_profile  # noqa: E402
 
 PERIOD = 0.01  # s, the controller's 100 Hz loop
 GOAL_FPS, GOAL_BRIDGE_RTF = 300.0, 3.0  # issue 3
-DEMO_TIMEOUT = 600.0  # wall s for one demo run
 
 
 def num(x: float | None, digits: int = 2) -> str:
     return "—" if x is None else f"{x:.{digits}f}"
-
-
-def shown(path: Path) -> str:
-    """``path`` relative to the repository when inside it."""
-    return str(path.relative_to(ROOT)) if path.is_relative_to(ROOT) else str(path)
 
 
 def table(header: list[str], rows: list[list[str]]) -> str:
@@ -146,71 +137,6 @@ def bridge(seconds: float) -> tuple[str, list[str]]:
 
 
 # --- whole demo runs ---------------------------------------------------------------------
-
-
-class PeakMemory(threading.Thread):
-    """Peak resident memory (VmHWM) [MiB] per process of one demo run, sampled from /proc.
-
-    A node process is one whose command line has ``vtrack_ros.cli node NAME`` and the run's
-    out directory (its params.yaml); the demo's own process is ``pid``.
-    """
-
-    def __init__(self, out: Path, pid: int, period: float = 0.25) -> None:
-        super().__init__(daemon=True)
-        self.marker, self.pid, self.period = str(out), pid, period
-        self.peak: dict[str, float] = {}
-        self.done = threading.Event()
-
-    def run(self) -> None:
-        while not self.done.is_set():
-            self.sample()
-            self.done.wait(self.period)
-
-    def sample(self) -> None:
-        for proc in Path("/proc").iterdir():
-            if not proc.name.isdigit():
-                continue
-            try:
-                args = (proc / "cmdline").read_bytes().decode(errors="replace").split("\0")
-                status = (proc / "status").read_text()
-            except OSError:
-                continue
-            if int(proc.name) == self.pid:
-                name = "demo (orchestrator)"
-            elif "node" in args and any(self.marker in a for a in args):
-                name = args[args.index("node") + 1]
-            else:
-                continue
-            for line in status.splitlines():
-                if line.startswith("VmHWM:"):
-                    mib = int(line.split()[1]) / 1024
-                    self.peak[name] = max(self.peak.get(name, 0.0), mib)
-
-    def stop(self) -> dict[str, float]:
-        self.done.set()
-        self.join()
-        self.sample()
-        return self.peak
-
-
-def run_demo(out: Path, options: list[str]) -> tuple[dict[str, Any] | None, dict[str, float], int]:
-    """(summary.json or None, peak MiB per process, exit status) of one ``vtrack demo``."""
-    out.parent.mkdir(parents=True, exist_ok=True)
-    cmd = [sys.executable, "-m", "vtrack_ros.cli", "demo", "--out", str(out), *options]
-    path = os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
-    env = dict(os.environ, PYTHONPATH=path)
-    with open(f"{out}.log", "w") as log:
-        proc = subprocess.Popen(cmd, env=env, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT)
-        memory = PeakMemory(out, proc.pid)
-        memory.start()
-        try:
-            status = proc.wait(DEMO_TIMEOUT)
-        except subprocess.TimeoutExpired:
-            proc.terminate()
-            status = proc.wait(30)
-        peak = memory.stop()
-    summary = out / "summary.json"
-    return (json.loads(summary.read_text()) if summary.exists() else None), peak, status
 
 
 def jitter(bag: Path) -> tuple[np.ndarray, int] | None:
