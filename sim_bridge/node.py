@@ -23,11 +23,11 @@ Time modes (``time_mode``):
   from the physics step at which it was received until the next one (as on hardware: not
   before it arrived, and not only from the next period; zero torque once the command in
   force is older than ``command_timeout``), messages are
-  stamped with the wall clock and no /clock is published, as with hardware. Until the first
-  valid command arrives (or ``startup_timeout`` passes) the arm is held at
-  ``initial_positions`` and the target at its t = 0 position: the bridge publishes every
-  period but runs no physics, so the arm does not fall under gravity while the controller
-  and vision are still connecting.
+  stamped with the wall clock and no /clock is published, as with hardware. Until a valid
+  command has arrived and the camera has a subscriber (or ``startup_timeout`` passes) the
+  arm is held at ``initial_positions`` and the target at its t = 0 position: the bridge
+  publishes every period but runs no physics, so the arm does not fall under gravity and
+  the target does not move away while the controller and vision are still connecting.
 
 Fault injection: the ``paused`` parameter (settable at run time) withholds /joint_states;
 in lockstep the bridge then runs at real-time pace like ``realtime`` (latest command or
@@ -85,7 +85,7 @@ PARAMS = (
         "startup_timeout",
         30.0,
         "wall s to wait for a controller before t = 0 (0: none); realtime: for its first "
-        "command, holding the arm still",
+        "command and a camera subscriber, holding the arm still",
         0.0,
         3600.0,
     ),
@@ -328,8 +328,6 @@ class SimBridge(Node):
         self.latest = (tau, time.monotonic())
         if not self.lockstep:
             self.arrivals.append(self.latest)
-        if self.holding:
-            self._release("first command")
         if not self.lockstep or self.awaiting is None:
             return
         if stamp is None and self.stamped_commands:
@@ -403,8 +401,10 @@ class SimBridge(Node):
             self._finished()
             return
         if self.holding and time.monotonic() >= self.startup_deadline:
-            self.get_logger().warning("no command from a controller: starting anyway")
+            self.get_logger().warning("no command or no camera subscriber: starting anyway")
             self._release("startup_timeout")
+        elif self.holding and self.latest and self.pub_image.get_subscription_count():
+            self._release("first command and a camera subscriber")
         if self.holding:  # the arm and the target stay at t = 0, messages go on
             self.k += 1
             self._publish(self.get_clock().now().to_msg(), clock=False)

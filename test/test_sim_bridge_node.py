@@ -193,8 +193,32 @@ def test_realtime_mode_holds_the_arm_still_until_the_first_command(processes, pr
     probe.spin_while_running(proc, 30.0)
     log = processes.log(proc)
     assert proc.returncode == 0, log
-    assert "first command: physics starts" in log
+    assert "first command and a camera subscriber: physics starts" in log
     assert probe.got[topics.JOINT_STATES][-1].position[1] > 0.01
+
+
+@pytest.mark.timeout(60)
+def test_realtime_mode_waits_for_a_camera_subscriber_before_physics(processes, probe_factory):
+    controller = probe_factory(record=(topics.JOINT_STATES,))  # commands, sees no images
+    proc = processes.node("sim_bridge", *FAST, "-p", "time_mode:=realtime", "-p", "duration:=0.5")
+
+    def push() -> bool:
+        controller.array.publish(Float64MultiArray(data=[0.0, 0.0, 0.0]))
+        return len(controller.got[topics.JOINT_STATES]) >= 40
+
+    controller.spin_until(push, 30.0)
+    held = controller.got[topics.JOINT_STATES]
+    assert len(held) >= 40  # commanded for 0.3 s or more, but nobody watches the camera
+    assert all(list(m.velocity) == [0.0, 0.0, 0.0] for m in held)
+    camera = probe_factory(record=(topics.IMAGE,))
+    end = time.monotonic() + 30.0
+    while proc.poll() is None and time.monotonic() < end:
+        push()
+        camera.spin_until(lambda: False, 0.02)
+        controller.spin_until(lambda: False, 0.02)
+    assert proc.returncode == 0, processes.log(proc)
+    assert controller.got[topics.JOINT_STATES][-1].position[1] > 0.01  # then physics ran
+    assert camera.got[topics.IMAGE]
 
 
 @pytest.mark.filterwarnings("ignore:link link1. URDF inertia")
