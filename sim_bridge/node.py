@@ -17,7 +17,9 @@ Time modes (``time_mode``):
   subscription callback, so nothing blocks the executor.
   If no answer comes within ``lockstep_timeout`` wall seconds, zero torque is applied with a
   warning. Before period 0 the bridge waits (up to ``startup_timeout``) until a command
-  publisher and a joint-state subscriber are connected.
+  publisher and ``startup_subscribers`` joint-state subscribers are connected (2 with a
+  recorder: else the recorder may match the bridge only after the first periods, and they
+  are missing from the bag).
 - ``realtime``: a wall-clock timer at the control period; physics follows the wall clock
   (catching up at most 5 periods, else it drops the backlog with a warning); a command acts
   from the physics step at which it was received until the next one (as on hardware: not
@@ -88,6 +90,13 @@ PARAMS = (
         "command and a camera subscriber, holding the arm still",
         0.0,
         3600.0,
+    ),
+    Param(
+        "startup_subscribers",
+        1,
+        "lockstep: /joint_states subscribers to match before t = 0 (2: controller and recorder)",
+        1,
+        100,
     ),
     Param(
         "command_timeout",
@@ -346,7 +355,7 @@ class SimBridge(Node):
     def _wait_for_peers(self) -> None:
         connected = (
             self.sub_state.get_publisher_count() + self.sub_array.get_publisher_count() > 0
-            and self.pub_joints.get_subscription_count() > 0
+            and self.pub_joints.get_subscription_count() >= self.params["startup_subscribers"]
         )
         late = time.monotonic() >= self.startup_deadline
         if not (connected or late):
