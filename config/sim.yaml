@@ -12,7 +12,9 @@ sim_bridge:
     time_mode: lockstep               # lockstep (sim time, /clock) or realtime (wall clock)
     lockstep_timeout: 1.0             # wall s to wait for the command of a period, then zero torque
     startup_timeout: 30.0             # wall s to wait for a controller before t = 0 (0: none)
-    command_timeout: 0.1              # realtime / paused: zero torque once the command is older
+    command_timeout: 0.25             # realtime / paused: zero torque once the command is older;
+    #                                   longer than the controller's joint_state_timeout + a period,
+    #                                   else the arm falls between its last command and the hold
     duration: 0.0                     # sim s after which the node exits 0 (0: until stopped)
     paused: false                     # true withholds /joint_states (fault tests; runtime)
     trajectory:
