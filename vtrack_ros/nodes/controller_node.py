@@ -127,6 +127,8 @@ PARAMS = (
           min=0.0),
     Param("fault_retry", 1.0, "s in fault before tracking is tried again; 0 = stay", min=0.0),
     Param("hold_damping", 0.2, "joint damping of the hold torque [N m s/rad]", min=0.0),
+    Param("hold_stiffness", 0.0, "hold: stiffness toward the joint position at which hold began "
+          "[N m/rad]; 0 = gravity compensation and damping only", min=0.0),
     Param("publish_ros2_control", False, "also publish /effort_controller/commands",
           **STRUCTURE),
     Param("sync_inputs", False, "step on each joint state (bridge lockstep) instead of a timer",
@@ -208,6 +210,7 @@ class ControllerNode(Node):
         self._outside = False  # the newest feature message was outside the image
         self._last_t: float | None = None  # sample time of the last command
         self._last_track_t: float | None = None  # sample time of the last tracking step
+        self._hold_q: np.ndarray | None = None  # joint position at which hold / fault began
         self.counts = dict.fromkeys(
             ("steps", "hold_steps", "saturated", "overruns", "late_periods",
              "dropped_joint_states", "dropped_features", "dropped_camera_info", "faults"), 0,
@@ -460,13 +463,20 @@ class ControllerNode(Node):
 
     def _hold(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         try:
-            return self.controller.hold(q, qd, self._p["hold_damping"])
+            tau = self.controller.hold(q, qd, self._p["hold_damping"])
+            if self._hold_q is not None and self._p["hold_stiffness"] > 0:
+                limit = self._options.torque_limit
+                tau = np.clip(tau + self._p["hold_stiffness"] * (self._hold_q - q), -limit, limit)
+            return tau
         except FloatingPointError as exc:
             self.get_logger().error(f"hold torque not finite ({exc}): zero torque")
             return np.zeros(self.robot.n)
 
     def _on_transition(self, tr: Transition) -> None:
         text = f"{tr.previous.value} -> {tr.state.value}: {tr.reason}"
+        stopped = tr.state in (State.HOLD, State.FAULT) and self._joint is not None
+        if tr.previous is State.TRACKING or not stopped:
+            self._hold_q = self._joint[0].copy() if stopped else None
         if tr.state is State.TRACKING:
             self.get_logger().info(text)
             latest = self.rates.latest  # no stale ẏ: restart the rates from the newest sample
