@@ -5,8 +5,9 @@ node's clock, which is sim time with ``use_sim_time``).
 
 - ``waiting``: not all inputs have been seen yet (camera model, a joint state, a feature).
 - ``tracking``: every input is fresh; the controller's ``step`` runs.
-- ``hold``: an input went stale or the feature left the image after tracking had started;
-  gravity compensation with the current φ̂ plus damping, observer and adaptation frozen.
+- ``hold``: an input went stale or the feature left the image after tracking had started
+  (or the node saw the inputs stall, :meth:`Supervisor.stall`); gravity compensation with
+  the current φ̂ plus damping, observer and adaptation frozen.
 - ``fault``: the core produced a non-finite or meaningless result; hold torque, and after
   ``fault_retry`` seconds with fresh inputs tracking is tried again (0: stay in fault).
 
@@ -109,6 +110,14 @@ class Supervisor:
         if self.state is State.TRACKING:
             return self._move(State.HOLD, problem, inputs.now)
         self.reason = problem
+        return None
+
+    def stall(self, now: float, reason: str) -> Transition | None:
+        """The inputs stopped in a way the clock cannot see (a sim clock that stands still):
+        tracking goes to hold; any other state only takes the reason."""
+        if self.state is State.TRACKING:
+            return self._move(State.HOLD, reason, now)
+        self.reason = reason
         return None
 
     def fail(self, now: float, reason: str) -> Transition:

@@ -135,6 +135,9 @@ PARAMS = (
           **STRUCTURE),
     Param("sync_wait", 0.05, "sync: wall s to wait for the feature of a joint state's stamp",
           min=0.0, exclusive_min=True, max=10.0, **STRUCTURE),
+    Param("stall_timeout", 1.0, "sync: wall s without a joint state before hold and a report "
+          "(the sim clock stands still when the bridge is gone)", min=0.0, exclusive_min=True,
+          **STRUCTURE),
     Param("diagnostics_period", 1.0, "period of /diagnostics [s]", min=0.01, max=3600.0,
           **STRUCTURE),
 )  # fmt: skip
@@ -205,6 +208,8 @@ class ControllerNode(Node):
         self._sync = p["sync_inputs"]
 
         self._joint: tuple[np.ndarray, np.ndarray, float] | None = None  # q, qd, arrival
+        self._joint_wall = time.monotonic()  # wall time of the newest joint state (or start)
+        self._stalled = False  # sync: no joint state for stall_timeout wall s, reported
         self._pending: tuple[float, Any] | None = None  # sync: joint state (t, stamp) to answer
         self._seen = -np.inf  # sync: newest stamp of a feature message (even a dropped one)
         self._outside = False  # the newest feature message was outside the image
@@ -235,8 +240,10 @@ class ControllerNode(Node):
         self.create_subscription(PointStamped, topics.FEATURE, self._on_feature, 10)
         self.create_subscription(CameraInfo, topics.CAMERA_INFO, self._on_camera_info, 10)
         self.create_timer(self._period, self._on_timer)
-        self.create_timer(p["diagnostics_period"], self._report)
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)  # goes on while sim time stands still
+        self.create_timer(p["diagnostics_period"], self._report, clock=steady)
+        if self._sync:
+            self.create_timer(p["stall_timeout"] / 4, self._on_stall_check, clock=steady)
         self._sync_timer = self.create_timer(p["sync_wait"], self._on_sync_wait, clock=steady)
         self._sync_timer.cancel()
         watch(self, PARAMS, self._on_change)
@@ -315,6 +322,8 @@ class ControllerNode(Node):
             self._drop("joint_states", sample)
             return
         self._joint = (*sample, self._now())
+        self._joint_wall = time.monotonic()
+        self._stalled = False
         if not self._sync:
             return
         t = seconds(msg.header.stamp)
@@ -394,6 +403,24 @@ class ControllerNode(Node):
         )
         if not self._sync or joint_stale:
             self._control(now, self.get_clock().now().to_msg())
+
+    def _on_stall_check(self) -> None:
+        """Sync: joint states (and with them sim time) stopped: hold at the last position,
+        say so; the next joint state is judged as usual."""
+        silent = time.monotonic() - self._joint_wall
+        if self._stalled or self._joint is None or silent <= self._p["stall_timeout"]:
+            return
+        self._stalled = True
+        now = self._now()
+        reason = f"no joint state for {silent:.1f} s wall time (bridge or driver stopped?)"
+        transition = self.supervisor.stall(now, reason)
+        if transition is not None:
+            self._on_transition(transition)
+        else:
+            self._report(event=reason)
+        q = self._joint[0]
+        tau = self._hold(q, np.zeros_like(q))
+        self._publish(now, self.get_clock().now().to_msg(), tau, None, 0.0, now)
 
     def _on_sync_wait(self) -> None:
         self._sync_timer.cancel()
