@@ -11,6 +11,7 @@ recorder's bag after SIGINT / SIGTERM / SIGKILL (test_recorder.py) and Ctrl-C of
 from __future__ import annotations
 
 import signal
+import time
 from collections.abc import Iterator
 
 import numpy as np
@@ -251,3 +252,36 @@ def test_controller_killed_and_restarted_converges_again(system):
     print(f"killed at {killed:.2f} s, {missing} periods without a command, tracking again at "
           f"{starts[1]:.2f} s with |dy| {first_error:.1f} px, converged {settle:.2f} s later, "
           f"peak {peak.round(4)}")  # fmt: skip
+
+
+@pytest.mark.timeout(120)
+def test_bridge_killed_the_controller_holds_reports_and_lives(system):
+    """SIGKILL of the bridge: sim time stands still, so the controller's wall-clock stall
+    check (stall_timeout, 1 s) moves it to hold, sends the hold torque and says why."""
+    system.start(5.0, sim_bridge={"trajectory.kind": "circle"})
+    system.until(2.0)
+    system.processes.stop(system.procs.pop("sim_bridge"), signal.SIGKILL)
+    killed = time.monotonic()
+    status = system.status
+    system.spin_until(
+        lambda: "wall time" in status.get("vtrack/controller", {}).get("reason", ""),
+        10.0,
+        "the controller to report the stall",
+    )
+    reported = time.monotonic() - killed
+    system.spin_for(1.0)  # it goes on reporting (steady-clock diagnostics), alive
+    assert system.procs["controller"].poll() is None
+    assert status["vtrack/controller"]["state"] == "hold"
+    rec = system.finish()
+
+    peak = check_efforts(rec)
+    found = events(rec)
+    assert any(e.startswith("tracking -> hold: no joint state for") for _, e in found), found
+    _, tau = sim(rec, "effort_command")
+    t_q, q = sim(rec, "joint_position")
+    _, phi = sim(rec, "phi_hat")
+    expected = hold_torque(q[-1:], np.zeros((1, 3)), phi[-1], HOLD_DAMPING)[0]
+    np.testing.assert_allclose(tau[-1], expected, atol=1e-9)  # the last command: hold
+    assert "Traceback" not in system.log("controller")
+    print(f"bridge killed at {t_q[-1]:.2f} s sim, controller in hold and reporting "
+          f"{reported:.2f} s (wall) later, peak {peak.round(4)}")  # fmt: skip
