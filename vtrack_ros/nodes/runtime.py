@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import sys
 from collections.abc import Callable, Mapping
 
@@ -36,11 +37,17 @@ def use_default_dds_profile(environ: dict[str, str] | os._Environ = os.environ) 
 def run(make_node: Callable[[], Node], argv: list[str] | None = None) -> int:
     """Init rclpy with ``argv`` (``--ros-args`` included), build the node and spin it.
 
-    A :class:`ParameterError` at start-up prints one line naming the parameter and exits 2.
+    A :class:`ParameterError` at start-up prints one line naming the parameter and exits 2,
+    as do arguments rcl refuses (a missing or unparsable ``--params-file``).
     SIGINT/SIGTERM shut down cleanly (``destroy_node`` runs, so nodes can finalise files).
     """
     use_default_dds_profile()
-    rclpy.init(args=sys.argv if argv is None else argv)
+    try:
+        rclpy.init(args=sys.argv if argv is None else argv)
+    except RCLError as exc:
+        text = re.sub(r",? at \S+:\d+", "", str(exc)).splitlines()[0]
+        print(f"error: {text}", file=sys.stderr)
+        return 2
     node: Node | None = None
     try:
         node = make_node()
