@@ -17,9 +17,10 @@ Time modes (``time_mode``):
   subscription callback, so nothing blocks the executor.
   If no answer comes within ``lockstep_timeout`` wall seconds, zero torque is applied with a
   warning. Before period 0 the bridge waits (up to ``startup_timeout``) until a command
-  publisher and ``startup_subscribers`` joint-state subscribers are connected (2 with a
-  recorder: else the recorder may match the bridge only after the first periods, and they
-  are missing from the bag).
+  publisher is connected and each of its topics has ``startup_subscribers.<topic>`` matched
+  subscriptions (a reliable, volatile subscription matched after a message was sent never
+  gets it: with a recorder and vision, the first periods would be missing from the bag or
+  the first frames from vision; ``vtrack demo`` sets the counts of its nodes).
 - ``realtime``: a wall-clock timer at the control period; physics follows the wall clock
   (catching up at most 5 periods, else it drops the backlog with a warning); a command acts
   from the physics step at which it was received until the next one (as on hardware: not
@@ -91,12 +92,20 @@ PARAMS = (
         0.0,
         3600.0,
     ),
-    Param(
-        "startup_subscribers",
-        1,
-        "lockstep: /joint_states subscribers to match before t = 0 (2: controller and recorder)",
-        1,
-        100,
+    *(
+        Param(
+            f"startup_subscribers.{name}",
+            least,
+            f"lockstep: {topic} subscriptions to match before t = 0 (with a recorder: +1)",
+            least,
+            100,
+        )
+        for name, topic, least in (
+            ("joint_states", topics.JOINT_STATES, 1),
+            ("image", topics.IMAGE, 0),
+            ("camera_info", topics.CAMERA_INFO, 0),
+            ("ground_truth", topics.GROUND_TRUTH, 0),
+        )
     ),
     Param(
         "command_timeout",
@@ -353,9 +362,16 @@ class SimBridge(Node):
     # --- lockstep ---
 
     def _wait_for_peers(self) -> None:
-        connected = (
-            self.sub_state.get_publisher_count() + self.sub_array.get_publisher_count() > 0
-            and self.pub_joints.get_subscription_count() >= self.params["startup_subscribers"]
+        matched = {
+            "joint_states": self.pub_joints,
+            "image": self.pub_image,
+            "camera_info": self.pub_info,
+            "ground_truth": self.pub_truth,
+        }
+        connected = self.sub_state.get_publisher_count() + self.sub_array.get_publisher_count() > 0
+        connected = connected and all(
+            pub.get_subscription_count() >= self.params[f"startup_subscribers.{name}"]
+            for name, pub in matched.items()
         )
         late = time.monotonic() >= self.startup_deadline
         if not (connected or late):

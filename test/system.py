@@ -38,7 +38,12 @@ LOCKSTEP = {
         "use_sim_time": True,
         "time_mode": "lockstep",
         "renderer": "fast",
-        "startup_subscribers": 2,
+        "startup_subscribers": {
+            "joint_states": 2,
+            "image": 1,
+            "camera_info": 3,
+            "ground_truth": 1,
+        },
     },
     "vision": {"use_sim_time": True},
     "controller": {"use_sim_time": True, "sync_inputs": True, "diagnostics_period": 0.1},

@@ -137,12 +137,6 @@ def test_default_demo_converges_and_its_bag_reads_back(processes, tmp_path: Path
     assert alive_with(str(out)) == []
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="the bridge starts period 0 as soon as it sees the controller, sometimes before its "
-    "publishers have matched the recorder's (or vision's) subscriptions; needs a start-up "
-    "gate on matched subscriptions in sim_bridge",
-)
 @pytest.mark.timeout(120)
 def test_lockstep_bag_holds_every_period(processes, tmp_path: Path) -> None:
     out = tmp_path / "run"

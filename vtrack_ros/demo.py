@@ -164,6 +164,13 @@ def node_parameters(args: argparse.Namespace, bag: Path) -> dict[str, dict[str, 
         "use_sim_time": lockstep,
         "time_mode": "lockstep" if lockstep else "realtime",
         "duration": args.duration,
+        # period 0 once the controller, vision and the recorder are matched (see sim_bridge)
+        "startup_subscribers": {
+            "joint_states": 2,
+            "image": 2 if args.record_images else 1,
+            "camera_info": 3,
+            "ground_truth": 1,
+        },
     }
     if args.trajectory:
         bridge.update(trajectory_parameters(args.trajectory, args.trajectory_relative))
