@@ -132,9 +132,8 @@ def check(result: Soak, rec: Recording, memory: list, duration: float) -> None:
     result.periods = round(duration / PERIOD) + 1
     result.counts = dict(rec.counts)
     fail = result.failures.append
-    # + at most one command: the controller's stall hold once the bridge has exited
-    for topic, extra in ((topics.JOINT_STATES, 0), (topics.EFFORT_COMMAND, 1)):
-        if not result.periods <= rec.counts.get(topic, 0) <= result.periods + extra:
+    for topic in (topics.JOINT_STATES, topics.EFFORT_COMMAND):
+        if rec.counts.get(topic) != result.periods:
             fail(f"{topic}: {rec.counts.get(topic)} of {result.periods} periods")
     result.missed = periods_missed(rec.get("timing").v[:, 1], PERIOD)
     if result.missed:

@@ -46,7 +46,14 @@ LOCKSTEP = {
         },
     },
     "vision": {"use_sim_time": True},
-    "controller": {"use_sim_time": True, "sync_inputs": True, "diagnostics_period": 0.1},
+    # stall_timeout 5 s: the bridge's exit at the end of a run is no stall (1 s, the default,
+    # in the test that kills the bridge)
+    "controller": {
+        "use_sim_time": True,
+        "sync_inputs": True,
+        "diagnostics_period": 0.1,
+        "stall_timeout": 5.0,
+    },
     "recorder": {"use_sim_time": True, "poll_period": 0.1, "diagnostics_period": 0.25},
 }
 # (node, topic, kind) before the bridge starts

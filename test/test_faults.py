@@ -206,7 +206,9 @@ def test_joint_states_paused_hold_at_the_last_position_and_recover(system, tmp_p
     for gap, (t_hold, why), t_back in zip(gaps, holds, resumes, strict=True):
         last, first = t_q[gap], t_q[gap + 1]  # the joint states around the pause
         assert "joint states stale" in why
-        assert -1e-9 < t_hold - (last + JOINT_STATE_TIMEOUT) <= PERIOD + 1e-9
+        # paused, the bridge runs on the wall clock: the watchdog's hold comes on sim-time
+        # ticks that may lag under load; it must come before the bridge's command_timeout
+        assert last + JOINT_STATE_TIMEOUT - 1e-9 < t_hold < last + COMMAND_TIMEOUT
         assert first - 1e-9 <= t_back <= first + PERIOD + 1e-9  # tracking at the first one
         # the watchdog's commands: gravity compensation at the last position, no damping
         rows = np.flatnonzero((t_cmd > t_hold - 1e-9) & (t_cmd < first - 1e-9))
@@ -258,7 +260,7 @@ def test_controller_killed_and_restarted_converges_again(system):
 def test_bridge_killed_the_controller_holds_reports_and_lives(system):
     """SIGKILL of the bridge: sim time stands still, so the controller's wall-clock stall
     check (stall_timeout, 1 s) moves it to hold, sends the hold torque and says why."""
-    system.start(5.0, sim_bridge={"trajectory.kind": "circle"})
+    system.start(5.0, sim_bridge={"trajectory.kind": "circle"}, controller={"stall_timeout": 1.0})
     system.until(2.0)
     system.processes.stop(system.procs.pop("sim_bridge"), signal.SIGKILL)
     killed = time.monotonic()
