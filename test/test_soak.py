@@ -1,5 +1,6 @@
-"""The soak of bench/soak.py, 30 sim seconds (about a wall minute here) instead of 10 minutes:
-image noise on, lockstep; image error and φ̂ bounded, node memory flat, no period missed."""
+"""The soak of bench/soak.py, 20 sim seconds (under a wall minute on 2 cores) instead of 10
+minutes: image noise on, lockstep; image error and φ̂ bounded, node memory flat, no period
+missed. The 10-minute run: ``python bench/soak.py`` (numbers in the issue 8 report)."""
 
 from __future__ import annotations
 
@@ -15,8 +16,8 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 
 @pytest.mark.timeout(240)
-def test_half_minute_soak_stays_bounded(processes, tmp_path) -> None:
-    result = run_soak(processes, tmp_path, minutes=0.5, sample=2.0)
+def test_short_soak_stays_bounded(processes, tmp_path) -> None:
+    result = run_soak(processes, tmp_path, minutes=1 / 3, sample=2.0)
     print(result.table())
     assert not result.failures, result.table()
     assert len(result.memory) == 4  # every node was sampled
