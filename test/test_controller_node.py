@@ -448,3 +448,16 @@ def test_the_node_process_refuses_a_bad_parameter_file(processes, tmp_path) -> N
     assert proc.wait(30) == 2
     lines = [line for line in processes.log(proc).splitlines() if line.startswith("error:")]
     assert len(lines) == 1 and "parameter 'K4'" in lines[0], processes.log(proc)
+
+
+def test_timer_mode_steps_at_the_joint_states_time(context) -> None:
+    """The step is for the time q and q̇ were measured (the image is extrapolated to it), not
+    the clock's; a stamp from another clock (beyond joint_state_timeout) falls back to it."""
+    node, peer, executor = start(context, rate_hz=50.0, joint_state_timeout=0.1)
+    now = node.get_clock().now().nanoseconds * 1e-9
+    peer.send_joints(now - 0.008, Q0, np.zeros(3))
+    assert spin_until(executor, lambda: node._joint is not None, 5.0)
+    assert node._sample_time(now) == pytest.approx(now - 0.008, abs=1e-9)
+    peer.send_joints(now - 50.0, Q0, np.zeros(3))
+    assert spin_until(executor, lambda: node._joint_stamp < now - 1.0, 5.0)
+    assert node._sample_time(now) == now

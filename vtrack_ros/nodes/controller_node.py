@@ -208,6 +208,7 @@ class ControllerNode(Node):
         self._sync = p["sync_inputs"]
 
         self._joint: tuple[np.ndarray, np.ndarray, float] | None = None  # q, qd, arrival
+        self._joint_stamp = 0.0  # header stamp of that joint state [s]
         self._joint_wall = time.monotonic()  # wall time of the newest joint state (or start)
         self._stalled = False  # sync: no joint state for stall_timeout wall s, reported
         self._pending: tuple[float, Any] | None = None  # sync: joint state (t, stamp) to answer
@@ -322,6 +323,7 @@ class ControllerNode(Node):
             self._drop("joint_states", sample)
             return
         self._joint = (*sample, self._now())
+        self._joint_stamp = seconds(msg.header.stamp)
         self._joint_wall = time.monotonic()
         self._stalled = False
         if not self._sync:
@@ -402,7 +404,17 @@ class ControllerNode(Node):
             now - self._joint[2] > self.supervisor.limits.joint_state_timeout
         )
         if not self._sync or joint_stale:
-            self._control(now, self.get_clock().now().to_msg())
+            self._control(self._sample_time(now), self.get_clock().now().to_msg())
+
+    def _sample_time(self, now: float) -> float:
+        """Timer mode: the time the step is for. The fresh joint state's stamp, so that q, q̇
+        and the image extrapolated to that time agree (stepping at the clock with a state up
+        to a period older made the real-time loop diverge); the clock when the stamp is unset
+        or not within joint_state_timeout of it (another clock)."""
+        stamp = self._joint_stamp
+        if stamp > 0 and abs(now - stamp) <= self.supervisor.limits.joint_state_timeout:
+            return stamp
+        return now
 
     def _on_stall_check(self) -> None:
         """Sync: joint states (and with them sim time) stopped: hold at the last position,
