@@ -30,6 +30,8 @@ controller:
     stamp_tolerance: 0.05             # s: a feature stamp may be this far ahead of the clock
     fault_retry: 1.0                  # s in fault (non-finite core result) before retrying; 0: stay
     hold_damping: 0.2                 # N m s/rad: hold = gravity compensation - damping * qd
+    hold_stiffness: 10.0              # N m/rad: and a pull back to where hold began (after a
+                                      # violent target loss the adapted φ̂ may be off in gravity)
     publish_ros2_control: false       # also Float64MultiArray on /effort_controller/commands
     sync_inputs: false                # true: step on each joint state (the bridge's lockstep)
     sync_wait: 0.05                   # wall s to wait for the feature of a joint state's stamp

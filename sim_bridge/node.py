@@ -109,7 +109,7 @@ PARAMS = (
     ),
     Param(
         "command_timeout",
-        0.1,
+        0.25,
         "realtime/paused: zero torque once the latest command is older [s]",
         0.001,
         10.0,

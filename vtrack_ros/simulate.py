@@ -179,7 +179,7 @@ NODE_ONLY_PARAMETERS = {
     "controller_type", "y_d", "phi0", "phi0_scale", "x_hat0", "torque_limit", "feature_timeout",
     "joint_state_timeout", "hold_damping", "publish_ros2_control", "sync_inputs", "sync_wait",
     "use_camera_info", "intrinsics", "image_size", "stamp_tolerance", "fault_retry",
-    "diagnostics_period", "base_frame",
+    "diagnostics_period", "base_frame", "hold_stiffness", "stall_timeout",
 }  # fmt: skip
 
 
