@@ -188,10 +188,12 @@ def test_ctrl_c_leaves_a_readable_bag_and_no_process(processes, tmp_path: Path) 
 
     counts, messages = read_back(out / "bag")
     assert counts[topics.JOINT_STATES] >= 10
-    # the bridge's last period is in the bag on each of its topics; the controller answered
-    # it or was stopped just before
+    # the bridge's last periods are in the bag on each of its topics (the signal can land
+    # between two publishes of one period: then that period's ground truth was never sent);
+    # the controller answered the last joint state or was stopped just before
     last = {t: stamps(messages[t])[-1] for t in (topics.JOINT_STATES, topics.GROUND_TRUTH)}
-    assert last[topics.JOINT_STATES] == last[topics.GROUND_TRUTH]
+    lag = last[topics.JOINT_STATES] - last[topics.GROUND_TRUTH]
+    assert -1e-9 <= lag <= PERIOD + 1e-9
     answered = stamps(messages[topics.EFFORT_COMMAND])[-1]
     assert last[topics.JOINT_STATES] - PERIOD - 1e-9 <= answered <= last[topics.JOINT_STATES]
     s = json.loads((out / "summary.json").read_text())
