@@ -16,17 +16,26 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
+import yaml
 from system import PERIOD, ROBOT, System, hold_torque, offsets_csv
 
 from vtrack_ros import topics
 from vtrack_ros.analysis.bag import Recording
 from vtrack_ros.analysis.metrics import error_norm
+from vtrack_ros.paths import config_path
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
-FEATURE_TIMEOUT = 0.2  # s, config/controller.yaml
-JOINT_STATE_TIMEOUT = 0.1  # s, config/controller.yaml
-HOLD_DAMPING = 0.2  # N m s/rad, config/controller.yaml
-COMMAND_TIMEOUT = 0.25  # s, config/sim.yaml: the bridge's zero torque once commands stop
+CONTROLLER = yaml.safe_load(config_path("controller.yaml").read_text())["controller"][
+    "ros__parameters"
+]
+FEATURE_TIMEOUT = CONTROLLER["feature_timeout"]  # s
+JOINT_STATE_TIMEOUT = CONTROLLER["joint_state_timeout"]  # s
+HOLD_DAMPING = CONTROLLER["hold_damping"]  # N m s/rad
+HOLD_STIFFNESS = CONTROLLER["hold_stiffness"]  # N m/rad
+# s, config/sim.yaml: the bridge's zero torque once commands stop
+COMMAND_TIMEOUT = yaml.safe_load(config_path("sim.yaml").read_text())["sim_bridge"][
+    "ros__parameters"
+]["command_timeout"]
 CONVERGED_PX = 2.0  # |Δy| below which the arm is back on the target
 STIFFNESS = 10.0  # N m/rad, hold_stiffness where a test sets it
 OUT = 0.5  # m sideways: far outside the image (about 2400 px)
@@ -64,7 +73,9 @@ def check_efforts(rec: Recording) -> np.ndarray:
     return peak
 
 
-def check_hold_torques(rec: Recording, start: float, end: float, stiffness: float = 0.0) -> int:
+def check_hold_torques(
+    rec: Recording, start: float, end: float, stiffness: float = HOLD_STIFFNESS
+) -> int:
     """Commands stamped in [start, end) are the hold torque of the recorded q, q̇ and the
     frozen φ̂ (φ̂ has no stamp: its log time lines up with the periods to a few ms)."""
     t_cmd, tau = sim(rec, "effort_command")
