@@ -5,6 +5,9 @@ Each node runs as its own process (``python -m vtrack_ros.cli node NAME --ros-ar
 ``OUT/params.yaml``: what the demo's options set (written out, so the run can be repeated).
 By default the bridge runs in lockstep on sim time (``use_sim_time`` for every node, the
 controller with ``sync_inputs``), so a run is deterministic and independent of CPU load.
+With ``--realtime`` the bridge runs on the wall clock and the controller still steps on each
+joint state (``sync_inputs``; its ``sync_wait`` is wall time): its timer mode adds up to a
+period of actuation delay, which the tuned gains do not tolerate (the loop diverged).
 
 Start-up, so that neither the bag nor the controller misses the first periods: the recorder
 (subscribed to the package's topics from its start), vision and the controller start first;
@@ -180,7 +183,7 @@ def node_parameters(args: argparse.Namespace, bag: Path) -> dict[str, dict[str, 
         bridge["renderer"] = args.renderer
     if args.seed is not None:
         bridge.update({"trajectory.seed": args.seed, "image.seed": args.seed})
-    controller: dict[str, Any] = {"use_sim_time": lockstep, "sync_inputs": lockstep}
+    controller: dict[str, Any] = {"use_sim_time": lockstep, "sync_inputs": True}
     if args.controller:
         controller["controller_type"] = args.controller
     if args.param_scale is not None:
