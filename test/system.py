@@ -27,6 +27,7 @@ from rosgraph_msgs.msg import Clock
 from vtrack_ros import topics
 from vtrack_ros.analysis.bag import Recording, load
 from vtrack_ros.core.robot import RobotModel
+from vtrack_ros.demo import missing_for_start
 from vtrack_ros.nodes.runtime import seconds
 from vtrack_ros.paths import config_path
 
@@ -56,14 +57,6 @@ LOCKSTEP = {
     },
     "recorder": {"use_sim_time": True, "poll_period": 0.1, "diagnostics_period": 0.25},
 }
-# (node, topic, kind) before the bridge starts
-NEEDED = (
-    ("controller", topics.JOINT_STATES, "subscription"),
-    ("controller", topics.FEATURE, "subscription"),
-    ("controller", topics.EFFORT_COMMAND, "publisher"),
-    ("vision", topics.IMAGE, "subscription"),
-    ("vision", topics.FEATURE, "publisher"),
-)
 ROBOT = RobotModel.from_urdf(str(config_path("arm3dof.urdf")), "camera_optical_frame")
 
 
@@ -132,26 +125,10 @@ class System:
         self.spin_until(lambda: not self.waiting_for(), 60.0, "the nodes to be ready")
         self.start_node("sim_bridge")
 
-    def waiting_for(self, needed=NEEDED) -> list[str]:
-        """What is missing for a complete bag: the ``needed`` ends, the recorder's matches."""
-        node = self.node
-        missing = []
-        for name, topic, kind in needed:
-            infos = (
-                node.get_subscriptions_info_by_topic(topic)
-                if kind == "subscription"
-                else node.get_publishers_info_by_topic(topic)
-            )
-            if not any(i.node_name == name for i in infos):
-                missing.append(f"{kind} of {name} on {topic}")
+    def waiting_for(self) -> list[str]:
+        """What is missing for a complete bag (the demo's own start-up rule)."""
         recorder = self.status.get("vtrack/recorder")
-        if recorder is None:
-            return [*missing, "the recorder's diagnostics"]
-        for topic in topics.RECORDED:
-            offered = len(node.get_publishers_info_by_topic(topic))
-            if offered and int(recorder.get(f"{topic} publishers", 0)) < offered:
-                missing.append(f"the recorder matching {topic}")
-        return missing
+        return missing_for_start(self.node, recorder, topics.RECORDED)
 
     def spin_until(self, done: Callable[[], bool], timeout: float, what: str) -> None:
         end = time.monotonic() + timeout

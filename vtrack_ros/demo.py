@@ -42,7 +42,7 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
@@ -330,6 +330,33 @@ NEEDED = (
 )
 
 
+def missing_for_start(
+    node: Node,
+    recorder: dict[str, str] | None,
+    recorded: Iterable[str],
+    needed: Iterable[tuple[str, str, str]] = NEEDED,
+) -> list[str]:
+    """What is missing before the bridge may start (empty when ready): the ``needed``
+    (node, topic, subscription|publisher) ends, and the recorder (its last diagnostics'
+    values, None before any) matching every publisher of the ``recorded`` topics."""
+    missing = []
+    for name, topic, kind in needed:
+        infos = (
+            node.get_subscriptions_info_by_topic(topic)
+            if kind == "subscription"
+            else node.get_publishers_info_by_topic(topic)
+        )
+        if not any(i.node_name == name for i in infos):
+            missing.append(f"a {kind} of {name} on {topic}")
+    if recorder is None:
+        return [*missing, "the recorder's diagnostics"]
+    for topic in recorded:
+        offered = len(node.get_publishers_info_by_topic(topic))
+        if offered and int(recorder.get(f"{topic} publishers", 0)) < offered:
+            missing.append(f"the recorder matching the {offered} publishers of {topic}")
+    return missing
+
+
 class Monitor(Node):
     """Watches the run: sim time, |Δy|, the recorder's matched publishers.
 
@@ -389,22 +416,7 @@ class Monitor(Node):
 
     def waiting_for(self, recorded: list[str]) -> list[str]:
         """What is missing before the bridge may start; empty when ready."""
-        missing = []
-        for node, topic, kind in NEEDED:
-            infos = (
-                self.get_subscriptions_info_by_topic(topic)
-                if kind == "subscription"
-                else self.get_publishers_info_by_topic(topic)
-            )
-            if not any(i.node_name == node for i in infos):
-                missing.append(f"a {kind} of {node} on {topic}")
-        if self.recorder is None:
-            return [*missing, "the recorder's diagnostics"]
-        for topic in recorded:
-            offered = len(self.get_publishers_info_by_topic(topic))
-            if offered and int(self.recorder.get(f"{topic} publishers", 0)) < offered:
-                missing.append(f"the recorder matching the {offered} publishers of {topic}")
-        return missing
+        return missing_for_start(self, self.recorder, recorded)
 
 
 # --- the run ------------------------------------------------------------------------------
