@@ -457,7 +457,8 @@ def test_timer_mode_steps_at_the_joint_states_time(context) -> None:
     now = node.get_clock().now().nanoseconds * 1e-9
     peer.send_joints(now - 0.008, Q0, np.zeros(3))
     assert spin_until(executor, lambda: node._joint is not None, 5.0)
-    assert node._sample_time(now) == pytest.approx(now - 0.008, abs=1e-9)
+    # a double holds an epoch time to ~0.2 µs: 1 µs tells the stamp from the clock (8 ms apart)
+    assert node._sample_time(now) == pytest.approx(now - 0.008, abs=1e-6)
     peer.send_joints(now - 50.0, Q0, np.zeros(3))
     assert spin_until(executor, lambda: node._joint_stamp < now - 1.0, 5.0)
     assert node._sample_time(now) == now
