@@ -117,22 +117,33 @@ class TrackingController:
         qd: np.ndarray,
         yd: np.ndarray,
         x_hat: np.ndarray,
+        Bd: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray, float]:
-        """q̇_r = −D̂⁺ (ẑ λ Δy − Ḃ x̂) (16), with D̂ (2, n) and ẑ; D̂⁺ damped by μ."""
+        """q̇_r = −D̂⁺ (ẑ λ Δy − Ḃ x̂) (16), with D̂ (2, n) and ẑ; D̂⁺ damped by μ.
+
+        ``Bd``: Ḃ (2, 4) at these (q, y, q̇, ẏ) if already computed."""
         D = jac.D_matrix(self.camera, T_e, J, y, x_hat)
         z = jac.depth(self.camera, T_e, x_hat)
-        Bd = jac.B_dot(self.camera, T_e, J, y, qd, yd)
+        if Bd is None:
+            Bd = jac.B_dot(self.camera, T_e, J, y, qd, yd)
         rhs = z * self.lam * (y - self.y_d) - Bd @ jac.homogeneous(x_hat)
         return -jac.damped_pinv(D, self.gains.pinv_damping) @ rhs, D, z
 
     def observer_rate(
-        self, T_e: np.ndarray, J: np.ndarray, y: np.ndarray, qd: np.ndarray, yd: np.ndarray
+        self,
+        T_e: np.ndarray,
+        J: np.ndarray,
+        y: np.ndarray,
+        qd: np.ndarray,
+        yd: np.ndarray,
+        Bd: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """(x̂̇ (3,), ξ (2,)): x̂̇ = B₃⁺ (−Ḃ [x̂; 1] − K4 ξ), ξ = B [x̂; 1] (30)-(32)."""
         B = jac.B_matrix(self.camera, T_e, y)
         xh = jac.homogeneous(self.x_hat)
         xi = B @ xh
-        Bd = jac.B_dot(self.camera, T_e, J, y, qd, yd)
+        if Bd is None:
+            Bd = jac.B_dot(self.camera, T_e, J, y, qd, yd)
         B3 = B[:, :3]
         return B3.T @ np.linalg.solve(B3 @ B3.T, -Bd @ xh - self.K4 * xi), xi
 
@@ -182,9 +193,10 @@ class TrackingController:
             self.x_hat = initial_x_hat(self.camera, T_e, y, self.gains.nominal_depth)
         if self.options.controller_type == "kinematic_ibvs":
             return self._ibvs_step(q, qd, y, T_e, J)
-        qd_r, D, z = self.nominal_velocity(T_e, J, y, qd, yd, self.x_hat)
+        Bd = jac.B_dot(self.camera, T_e, J, y, qd, yd)  # shared by (16) and (30)
+        qd_r, D, z = self.nominal_velocity(T_e, J, y, qd, yd, self.x_hat, Bd)
         if self.observing:
-            x_hat_dot, xi = self.observer_rate(T_e, J, y, qd, yd)
+            x_hat_dot, xi = self.observer_rate(T_e, J, y, qd, yd, Bd)
         else:
             x_hat_dot, xi = (
                 np.zeros(3),
