@@ -1,16 +1,18 @@
 """Speed of the controller: the core's step per controller type, and the node's period jitter.
 
-    .venv/bin/python bench/controller_speed.py [--steps 2000] [--node SECONDS]
+    .venv/bin/python bench/controller_speed.py [--steps 2000] [--node SECONDS] [--out FILE]
 
-For the 3-DOF arm (config/arm3dof.urdf, camera_optical_frame) and the 6-DOF UR5 of
-example-robot-data (tool0 as the camera frame), each controller type runs ``--steps`` periods
-on a moving target seen from a moving arm; per period it times ``TrackingController.step``
-alone and the node's whole period work (``FeatureRates.at`` with the image Jacobian, then
-``step``), and prints median and p99 [ms] against the issue's goal (median ≤ 0.3 ms,
-p99 ≤ 1 ms for the step). ``--node S`` then starts the controller node as a process (wall
-time, 100 Hz timer) fed with joint states and features at 100 Hz by this process for S
-seconds, and prints the period between its effort commands (p50/p99/max), missed periods
-(> 1.5 periods) and its own compute time from /vtrack/timing.
+For the 3-DOF arm (config/arm3dof.urdf, camera_optical_frame), the 6-DOF UR5 (tool0) and the
+7-DOF Panda (panda_hand, fingers locked) of example-robot-data, each controller type runs
+``--steps`` periods on a moving target seen from a moving arm; per period it times
+``TrackingController.step`` alone and the node's whole period work (``FeatureRates.at`` with
+the image Jacobian, then ``step``), and prints median and p99 [ms] against the issue's goal
+(median ≤ 0.3 ms, p99 ≤ 1 ms for the step) and the Panda's paper step against issue 11's goal
+(≤ 2× the 3-DOF step); ``--out`` writes the table into its section of docs/results.md. ``--node
+S`` then starts the controller node as a process (wall time, 100 Hz timer) fed with joint
+states and features at 100 Hz by this process for S seconds, and prints the period between its
+effort commands (p50/p99/max), missed periods (> 1.5 periods) and its own compute time from
+/vtrack/timing.
 """
 
 from __future__ import annotations
@@ -39,27 +41,30 @@ GOAL_MEDIAN_MS, GOAL_P99_MS = 0.3, 1.0
 DT = 0.01
 
 
-def ur5_urdf() -> Path:
-    import pinocchio
-
-    site = Path(pinocchio.__file__).resolve()
-    for parent in site.parents:
-        path = parent / "cmeel.prefix/share/example-robot-data/robots/ur_description/urdf"
-        if (path / "ur5_robot.urdf").is_file():
-            return path / "ur5_robot.urdf"
-    raise FileNotFoundError("example-robot-data's ur5_robot.urdf not found")
+def example_robot(relative: str) -> Path:
+    """A URDF of example-robot-data, e.g. ``ur_description/urdf/ur5_robot.urdf``."""
+    path = Path(np.__file__).resolve().parents[1] / "cmeel.prefix/share/example-robot-data"
+    path = path / "robots" / relative
+    if not path.is_file():
+        raise FileNotFoundError(f"example-robot-data's {relative} not found")
+    return path
 
 
-ROBOTS = {  # name: (urdf, camera frame, start pose)
-    "arm3dof": (lambda: config_path("arm3dof.urdf"), "camera_optical_frame", [0.05, 0.0, 0.0]),
-    "ur5": (ur5_urdf, "tool0", [0.0, -1.57, 1.57, -1.57, -1.57, 0.0]),
-}
+PANDA_JOINTS = [f"panda_joint{i}" for i in range(1, 8)]
+ROBOTS = {  # name: (urdf, camera frame, start pose, controlled joints (None: all))
+    "arm3dof": (lambda: config_path("arm3dof.urdf"), "camera_optical_frame", [0.05, 0.0, 0.0],
+                None),
+    "ur5": (lambda: example_robot("ur_description/urdf/ur5_robot.urdf"), "tool0",
+            [0.0, -1.57, 1.57, -1.57, -1.57, 0.0], None),
+    "panda": (lambda: example_robot("panda_description/urdf/panda.urdf"), "panda_hand",
+              [0.0, -0.19, 0.0, -2.3, 0.0, 2.98, 0.785], PANDA_JOINTS),
+}  # fmt: skip
 
 
 def bench_core(name: str, controller_type: str, steps: int) -> tuple[np.ndarray, np.ndarray]:
     """Seconds per period (steps,): step alone, and rates + step."""
-    urdf, frame, q0 = ROBOTS[name]
-    robot = RobotModel.from_urdf(str(urdf()), frame)
+    urdf, frame, q0, joints = ROBOTS[name]
+    robot = RobotModel.from_urdf(str(urdf()), frame, joints)
     camera = Camera.paper()
     q0 = np.array(q0)
     T0, _ = robot.kinematics(q0)
@@ -90,11 +95,15 @@ def ms(seconds: np.ndarray) -> tuple[float, float]:
     return float(np.median(seconds) * 1e3), float(np.percentile(seconds, 99) * 1e3)
 
 
-def core_table(steps: int) -> None:
+def core_table(steps: int) -> list[str]:
+    """Print the table of step times and return it as Markdown lines."""
     print(f"core step, {steps} periods each (goal: step median ≤ {GOAL_MEDIAN_MS} ms, "
           f"p99 ≤ {GOAL_P99_MS} ms)")  # fmt: skip
     header = f"{'robot':<8} {'controller':<15} {'step p50':>9} {'step p99':>9} "
     print(header + f"{'+rates p50':>11} {'+rates p99':>11}  verdict")
+    lines = ["| robot | controller | step p50 [ms] | step p99 [ms] | +rates p50 [ms] | "
+             "+rates p99 [ms] |", "|---|---|---|---|---|---|"]  # fmt: skip
+    paper = {}
     for name in ROBOTS:
         for controller_type in CONTROLLER_TYPES:
             step_s, period_s = bench_core(name, controller_type, steps)
@@ -102,6 +111,14 @@ def core_table(steps: int) -> None:
             ok = s50 <= GOAL_MEDIAN_MS and s99 <= GOAL_P99_MS
             print(f"{name:<8} {controller_type:<15} {s50:9.3f} {s99:9.3f} {p50:11.3f} "
                   f"{p99:11.3f}  {'ok' if ok else 'SLOW'}")  # fmt: skip
+            lines.append(f"| {name} | {controller_type} | {s50:.3f} | {s99:.3f} | {p50:.3f} | "
+                         f"{p99:.3f} |")  # fmt: skip
+            if controller_type == "paper":
+                paper[name] = s50
+    ratio = paper["panda"] / paper["arm3dof"]
+    verdict = f"7-DOF Panda paper step / 3-DOF step: {ratio:.2f}x (goal ≤ 2x)"
+    print(verdict)
+    return [*lines, "", verdict]
 
 
 def node_jitter(seconds: float) -> None:
@@ -180,8 +197,15 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--steps", type=int, default=2000)
     p.add_argument("--node", type=float, default=0.0, help="seconds of the node jitter run")
+    p.add_argument("--out", default=None, help="write the table into this results file")
     args = p.parse_args(argv)
-    core_table(args.steps)
+    lines = core_table(args.steps)
+    if args.out:
+        from results import load_average, machine, write_section
+
+        head = f"Core controller step (bench/controller_speed.py, {args.steps} periods), "
+        head += f"{machine()}, load {load_average()}:"
+        write_section(Path(args.out), "controller_speed", "\n".join([head, "", *lines]))
     if args.node > 0:
         node_jitter(args.node)
     return 0

@@ -25,6 +25,25 @@ def shown(path: Path) -> str:
     return str(path.relative_to(ROOT)) if path.is_relative_to(ROOT) else str(path)
 
 
+def demo_processes(marker: str, demo_pid: int, demo_name: str) -> dict[str, int]:
+    """Process ids of a running ``vtrack demo`` (``demo_pid``, as ``demo_name``) and of its
+    nodes, by name: the ``vtrack node NAME`` processes whose command line holds ``marker``
+    (the demo's output directory)."""
+    found: dict[str, int] = {}
+    for proc in Path("/proc").iterdir():
+        if not proc.name.isdigit():
+            continue
+        try:
+            args = (proc / "cmdline").read_bytes().decode(errors="replace").split("\0")
+        except OSError:
+            continue
+        if int(proc.name) == demo_pid:
+            found[demo_name] = demo_pid
+        elif "node" in args and any(marker in a for a in args):
+            found[args[args.index("node") + 1]] = int(proc.name)
+    return found
+
+
 class PeakMemory(threading.Thread):
     """Peak resident memory (VmHWM) [MiB] per process of one demo run, sampled from /proc.
 
@@ -44,19 +63,10 @@ class PeakMemory(threading.Thread):
             self.done.wait(self.period)
 
     def sample(self) -> None:
-        for proc in Path("/proc").iterdir():
-            if not proc.name.isdigit():
-                continue
+        for name, pid in demo_processes(self.marker, self.pid, "demo (orchestrator)").items():
             try:
-                args = (proc / "cmdline").read_bytes().decode(errors="replace").split("\0")
-                status = (proc / "status").read_text()
+                status = Path(f"/proc/{pid}/status").read_text()
             except OSError:
-                continue
-            if int(proc.name) == self.pid:
-                name = "demo (orchestrator)"
-            elif "node" in args and any(self.marker in a for a in args):
-                name = args[args.index("node") + 1]
-            else:
                 continue
             for line in status.splitlines():
                 if line.startswith("VmHWM:"):

@@ -3,10 +3,11 @@
     .venv/bin/python bench/vision_speed.py [--frames 300] [--no-node]
 
 Prints median and p99 [ms] per frame for 640x400 (the camera's default) and 1280x800 frames
-of the red target on a textured background with noise sigma = 5, searched in the prediction
-window and in the full image; then the node in-process: a publisher sends 640x400 rgb8
-images at 100 Hz and the time from the node's callback entry to its feature publish, and
-from publish to the feature's arrival at the publisher's node, are measured.
+of the red target on a textured background with noise sigma = 5 (rgb8, bgr8 and its
+bayer_rggb8 mosaic), searched in the prediction window and in the full image; then the node
+in-process: a publisher sends 640x400 rgb8 images at 100 Hz and the time from the node's
+callback entry to its feature publish, and from publish to the feature's arrival at the
+publisher's node, are measured.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from vtrack_ros.vision import synthetic
 from vtrack_ros.vision.detector import Detector, DetectorConfig, Window
+from vtrack_ros.vision.image import bayer
 from vtrack_ros.vision.tracking import Predictor
 
 GOALS = {"window": 1.0, "full": 3.0}  # ms median at 640x400 (issue 4)
@@ -39,11 +41,13 @@ def detector_rows(frames: int) -> list[tuple[str, ...]]:
     rows = []
     for width, height in ((640, 400), (1280, 800)):
         for diameter in (12.0, 40.0):
-            for encoding in ("rgb8", "bgr8"):
+            for encoding in ("rgb8", "bgr8", "bayer_rggb8"):
                 u, v = width * 0.47 + 0.3, height * 0.52 + 0.6
                 image = synthetic.red_frame(height, width, u, v, diameter / 2, 5.0, seed=1)
                 if encoding == "bgr8":
                     image = np.ascontiguousarray(image[..., ::-1])
+                elif encoding == "bayer_rggb8":  # a third of the bytes, demosaiced per crop
+                    image = bayer(image, encoding)
                 # the node's window: the default Predictor's size, a prediction 2 px off
                 half = max(DEFAULT.min_window, DEFAULT.window_scale * diameter / 2) + 2.0
                 window = Window(u + 1.6, v - 1.2, half)

@@ -23,6 +23,21 @@
       <receiveBufferSize>4194304</receiveBufferSize>
     </transport_descriptor>
   </transport_descriptors>
+  <!--
+    Reliable writers announce what they sent every 50 ms (heartbeat; Fast DDS's default is 3 s):
+    a sample a reader missed (a full segment, a descheduled process) is repaired within that,
+    including the last samples before a node exits (each node lingers LINGER s,
+    vtrack_ros/nodes/runtime.py): a demo stopped by Ctrl-C lost the bridge's last period in
+    the bag while the controller had answered it.
+  -->
+  <data_writer profile_name="vtrack_writer" is_default_profile="true">
+    <times>
+      <heartbeatPeriod>
+        <sec>0</sec>
+        <nanosec>50000000</nanosec>
+      </heartbeatPeriod>
+    </times>
+  </data_writer>
   <participant profile_name="vtrack_participant" is_default_profile="true">
     <rtps>
       <userTransports>

@@ -13,8 +13,9 @@
 #   target) diverges, 90 px RMS with the torques at the 2 N m limit; with
 #   config/controller.yaml (10 ms) 0.12 px RMS on the circle.
 # - K5 = 0.2 is a scalar: K5⁻¹ = 5 on every parameter. Our adaptation gain is
-#   K5⁻¹ = adapt_gain · diag(scale_i²), scale_i = max(|φ̂(0)_i|, floor), because masses
-#   (0.1 kg) and inertias (1e-5 kg m²) differ by four orders; adapt_gain = 1/K5 = 5 below is
+#   K5⁻¹ = adapt_gain · diag(scale_i²) / h̄, scale_i = max(|φ̂(0)_i|, floor), because masses
+#   (0.1 kg) and inertias (1e-5 kg m²) differ by four orders, and h̄ the mean joint inertia at
+#   the start pose (0.0167 kg m² on config/arm3dof.urdf); adapt_gain = 5 · h̄ = 0.084 below is
 #   the paper's number in our form, i.e. K5⁻¹_i = 5·scale_i² (slow). The literal uniform
 #   K5⁻¹ = 5 on our 36 parameters diverged in the ROS-free prototype (design notes).
 # - φ̂(0): the paper lists a hand-derived 17-parameter vector for its own regressor,
@@ -42,7 +43,7 @@ controller:
     K3: 0.5
     boundary: 0.0                     # the paper's sgn
     K4: 0.5
-    adapt_gain: 5.0                   # 1 / K5, K5 = 0.2; per-parameter scaled, see above
+    adapt_gain: 0.084                 # (1 / K5) · h̄, K5 = 0.2; per-parameter scaled, see above
     accel_weight: 1.0
     pinv_damping: 1.0
     phi_bound: 0.0                    # the paper has no projection

@@ -3,18 +3,23 @@
 # Every parameter is declared with a description and range (see sim_bridge/node.py).
 sim_bridge:
   ros__parameters:
-    urdf: ""                          # empty: the package's config/arm3dof.urdf
+    urdf: ""                          # path, file:// or package:// URI; empty: config/arm3dof.urdf
+    joints: [joint1, joint2, joint3]  # controlled; []: every movable joint; others locked
+    camera_link: ""                   # the link the camera is on, at hand_eye; "": camera_frame
     camera_frame: camera_optical_frame
-    initial_positions: [0.05, 0.0, 0.0]   # rad, URDF joint order
+    hand_eye: []                      # optical frame in the camera link, 16 row-major; []: identity
+    initial_positions: [0.05, 0.0, 0.0]   # rad, of the joints (or of every movable joint)
     physics_rate: 1000.0              # Hz; control_period must be a whole number of steps
     control_period: 0.01              # s, joint states and effort commands
     camera_rate: 100.0                # frames/s; 1/camera_rate a whole number of periods
     time_mode: lockstep               # lockstep (sim time, /clock) or realtime (wall clock)
     lockstep_timeout: 1.0             # wall s to wait for the command of a period, then zero torque
     startup_timeout: 30.0             # wall s to wait for a controller before t = 0 (0: none)
-    command_timeout: 0.25             # realtime / paused: zero torque once the command is older;
+    command_timeout: 0.5              # realtime / paused: zero torque once the command is older;
     #                                   longer than the controller's joint_state_timeout + a period,
-    #                                   else the arm falls between its last command and the hold
+    #                                   else the arm falls between its last command and the hold;
+    #                                   and than a 0.3 s controller stall (issue 12): with 0.25 the
+    #                                   arm fell for 0.05 s of it and resumed 190 px off
     duration: 0.0                     # sim s after which the node exits 0 (0: until stopped)
     paused: false                     # true withholds /joint_states (fault tests; runtime)
     trajectory:
@@ -45,3 +50,4 @@ sim_bridge:
       drop_probability: 0.0
       latency_frames: 0
       seed: 0
+      encoding: rgb8                  # or bayer_rggb8 (a raw camera's mosaic, a third of the bytes)

@@ -27,6 +27,6 @@ vision:
     undistort: false
     # image subscription: best_effort matches any publisher; reliable needs a reliable one
     image_reliability: best_effort
-    queue_depth: 2
+    queue_depth: 1                  # the newest frame only: a node that fell behind skips the backlog
     publish_debug_image: false
     diagnostics_period: 1.0

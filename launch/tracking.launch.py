@@ -4,6 +4,7 @@
     ros2 launch vtrack_ros tracking.launch.py trajectory:=figure8 controller:=no_adaptation
     ros2 launch vtrack_ros tracking.launch.py trajectory:=trajectories/wave.csv \
         trajectory_relative:=true
+    ros2 launch vtrack_ros tracking.launch.py robot:=ur5                    # or panda, FILE.yaml
     ros2 launch vtrack_ros tracking.launch.py sim:=false controller_config:=/path/my_arm.yaml
 
 ``sim:=true`` (default) starts the PyBullet bridge (config/sim.yaml) in lockstep on sim time
@@ -11,7 +12,9 @@ with the vision node (config/vision.yaml), the controller (config/controller.yam
 each joint state) and the recorder (bag in ``bag``; empty: a timestamped directory).
 ``sim:=false`` starts no bridge: vision and controller on the wall clock (timer at rate_hz)
 against a real arm's /joint_states and camera; ``record:=false`` leaves the recorder out.
-The same nodes and files as ``vtrack demo``, which also runs them without ``ros2 launch``.
+``robot:=NAME|FILE.yaml`` gives a robot description (config/robots/) to the controller and,
+with sim, to the bridge, as ``vtrack demo --robot`` does. The same nodes and files as
+``vtrack demo``, which also runs them without ``ros2 launch``.
 """
 
 import os
@@ -23,7 +26,9 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from launch import LaunchDescription
+from vtrack_ros.core.description import load_description
 from vtrack_ros.core.trajectories import KINDS
+from vtrack_ros.demo import robot_parameters
 
 PACKAGE = "vtrack_ros"
 # FASTRTPS_DEFAULT_PROFILES_FILE: 768 kB frames at 100 Hz need the larger shm segment
@@ -31,6 +36,8 @@ PROFILE_ENV = "FASTRTPS_DEFAULT_PROFILES_FILE"
 
 ARGUMENTS = (
     ("sim", "true", "true: PyBullet bridge in lockstep sim time; false: a real arm, no bridge"),
+    ("robot", "", "robot description NAME (config/robots/) or FILE.yaml for the controller and "
+     "the bridge; empty: the config files' arm"),
     ("trajectory", "", f"sim: {'|'.join(KINDS)} or a CSV (absolute or under config/); "
      "empty: sim.yaml's"),
     ("trajectory_relative", "false", "sim, CSV: offsets from the centre"),
@@ -78,6 +85,10 @@ def _nodes(context, *_, **__) -> list[Node]:
     controller: dict = {**common, "sync_inputs": sim, "phi0_scale": float(arg("param_scale"))}
     if arg("controller"):
         controller["controller_type"] = arg("controller")
+    if arg("robot"):
+        robot = robot_parameters(load_description(arg("robot")))
+        bridge.update(robot["sim_bridge"])
+        controller.update(robot["controller"])
     recorder: dict = {**common}
     if arg("bag"):
         recorder["output"] = arg("bag")

@@ -21,13 +21,25 @@ Time modes (``time_mode``):
   subscriptions (a reliable, volatile subscription matched after a message was sent never
   gets it: with a recorder and vision, the first periods would be missing from the bag or
   the first frames from vision; ``vtrack demo`` sets the counts of its nodes).
-- ``realtime``: a wall-clock timer at the control period; physics follows the wall clock
-  (catching up at most 5 periods, else it drops the backlog with a warning); a command acts
-  from the physics step at which it was received until the next one (as on hardware: not
-  before it arrived, and not only from the next period; zero torque once the command in
-  force is older than ``command_timeout``), messages are
-  stamped with the wall clock and no /clock is published, as with hardware. Until a valid
-  command has arrived and the camera has a subscriber (or ``startup_timeout`` passes) the
+- ``realtime`` (sim time, paced to the wall clock at ≤ 1×, like Gazebo): a wall-clock timer
+  at the control period runs one period of physics per tick (two to catch up a late tick);
+  when the physics falls more than ``MAX_LAG`` behind the wall clock (a loaded machine, a
+  stalled process) it runs slower than real time instead of jumping (:mod:`sim_bridge.pacing`).
+  /clock and every stamp are sim time, so nodes with use_sim_time see continuous time; the
+  achieved real-time factor is reported on /diagnostics. A command acts from the physics step
+  at which it was received until the next one (as on hardware: not before it arrived, and
+  not only from the next period; zero torque once the command in force is older than
+  ``command_timeout``).
+- ``wallclock``: as realtime, but messages are stamped with the wall clock, no /clock is
+  published (as with hardware), and physics that falls more than 5 periods behind drops the
+  backlog with a warning (the world jumps: for testing a controller's stall handling).
+- ``actuation_delay`` [s] (any mode, rounded to physics steps): a command acts that long after
+  the sample it was computed from (the joint state of its stamp, or its arrival for an
+  array or an unknown stamp), and never before it arrived; deterministic in lockstep.
+
+In realtime and wallclock mode, until a valid
+  command has arrived and the camera has a subscriber (with ``startup_feature``: and a first
+  /vtrack/feature came) (or ``startup_timeout`` passes) the
   arm is held at ``initial_positions`` and the target at its t = 0 position: the bridge
   publishes every period but runs no physics, so the arm does not fall under gravity and
   the target does not move away while the controller and vision are still connecting.
@@ -41,12 +53,15 @@ after the last period, so that its messages are delivered.
 
 from __future__ import annotations
 
+import math
 import sys
 import time
+from collections import deque
 from typing import Any
 
 import numpy as np
 from builtin_interfaces.msg import Time as TimeMsg
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -55,172 +70,22 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import Float64MultiArray
 
-from sim_bridge.world import RENDERERS, ImageOptions, World, WorldConfig
+from sim_bridge.pacing import Pacer
+from sim_bridge.params import PARAMS, camera_link, multiple, world_config
+from sim_bridge.render import encode
+from sim_bridge.world import World
 from vtrack_ros import topics
+from vtrack_ros.core.plant import Actuator
 from vtrack_ros.core.robot import ModelError
-from vtrack_ros.core.trajectories import KINDS, TrajectorySpec, make_trajectory
-from vtrack_ros.nodes.params import Param, ParameterError, declare, watch
+from vtrack_ros.nodes.params import ParameterError, declare, watch
 from vtrack_ros.nodes.runtime import run
-from vtrack_ros.paths import config_path
 
 THROTTLE = 2.0  # s between repeated warnings
-MAX_CATCH_UP = 5  # periods of physics a realtime tick may catch up
+MAX_CATCH_UP = 5  # wallclock: periods of physics a tick may catch up before dropping the rest
+MAX_LAG = 0.05  # realtime: s the physics may fall behind the wall clock before it slows down
+SLOW_RTF = 0.95  # realtime: /diagnostics WARN below this real-time factor
+SAMPLES_KEPT = 1000  # published joint-state stamps remembered for the actuation delay
 EXIT_GRACE = 0.5  # wall s between the last period of ``duration`` and the exit (delivery)
-
-PARAMS = (
-    Param("urdf", "", "URDF of the arm; empty: the package's config/arm3dof.urdf"),
-    Param("camera_frame", "camera_optical_frame", "URDF frame of the camera (optical frame)"),
-    Param("initial_positions", [0.05, 0.0, 0.0], "joint angles at t = 0 [rad], URDF order"),
-    Param("physics_rate", 1000.0, "physics steps per second [Hz]", min=100.0, max=100000.0),
-    Param("control_period", 0.01, "period of joint states and commands [s]", 0.0005, 1.0),
-    Param("camera_rate", 100.0, "frames per second; a divisor of 1/control_period", 0.1, 1000.0),
-    Param(
-        "time_mode", "lockstep", "lockstep (sim time) or realtime", choices=("lockstep", "realtime")
-    ),
-    Param(
-        "lockstep_timeout",
-        1.0,
-        "lockstep: wall s to wait for a command, then zero torque",
-        0.01,
-        60.0,
-    ),
-    Param(
-        "startup_timeout",
-        30.0,
-        "wall s to wait for a controller before t = 0 (0: none); realtime: for its first "
-        "command and a camera subscriber, holding the arm still",
-        0.0,
-        3600.0,
-    ),
-    *(
-        Param(
-            f"startup_subscribers.{name}",
-            least,
-            f"lockstep: {topic} subscriptions to match before t = 0 (with a recorder: +1)",
-            least,
-            100,
-        )
-        for name, topic, least in (
-            ("joint_states", topics.JOINT_STATES, 1),
-            ("image", topics.IMAGE, 0),
-            ("camera_info", topics.CAMERA_INFO, 0),
-            ("ground_truth", topics.GROUND_TRUTH, 0),
-        )
-    ),
-    Param(
-        "command_timeout",
-        0.25,
-        "realtime/paused: zero torque once the latest command is older [s]",
-        0.001,
-        10.0,
-    ),
-    Param("duration", 0.0, "sim seconds after which the node exits 0 (0: run until stopped)", 0.0),
-    Param("paused", False, "withhold /joint_states (fault injection); settable at run time"),
-    Param("trajectory.kind", "circle", "target motion", choices=(*KINDS, "csv")),
-    Param("trajectory.csv", "", "t,x,y,z file for kind csv (absolute, or relative to config/)"),
-    Param(
-        "trajectory.center", [0.72, 0.0, 0.15], "centre of the motion, base frame [m]", lengths=(3,)
-    ),
-    Param("trajectory.amplitude", 0.04, "radius / half-width / step size [m]", 0.0, 2.0),
-    Param(
-        "trajectory.frequency",
-        0.3,
-        "rate of circle and figure8, bandwidth of random [Hz]",
-        0.0,
-        20.0,
-    ),
-    Param(
-        "trajectory.plane",
-        [0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-        "two base-frame axes of the motion plane",
-        lengths=(6,),
-    ),
-    Param(
-        "trajectory.step_period", 4.0, "time between steps [s]", 0.01, 1000.0, exclusive_min=True
-    ),
-    Param("trajectory.seed", 0, "seed of the random trajectory", 0),
-    Param("trajectory.relative", False, "csv: offsets from the centre instead of positions"),
-    Param("target.radius", 0.01, "radius of the target sphere [m]", 0.001, 0.5),
-    Param(
-        "target.rgb", [220.0, 30.0, 30.0], "colour of the target sphere", 0.0, 255.0, lengths=(3,)
-    ),
-    Param("camera.fx", 2182.0, "focal length alpha [px]", 1.0, 1e5),
-    Param("camera.fy", 2186.0, "focal length gamma [px]", 1.0, 1e5),
-    Param("camera.cx", 340.0, "principal point u0 [px]", -1e4, 1e4),
-    Param("camera.cy", 199.0, "principal point v0 [px]", -1e4, 1e4),
-    Param("camera.width", 640, "image width [px]", 16, 4096),
-    Param("camera.height", 400, "image height [px]", 16, 4096),
-    Param(
-        "renderer",
-        "fast",
-        "fast (analytic sphere) or tiny (PyBullet TinyRenderer)",
-        choices=RENDERERS,
-    ),
-    Param("image.noise_sigma", 0.0, "Gaussian image noise [grey levels]", 0.0, 100.0),
-    Param("image.motion_blur", False, "average views across the exposure"),
-    Param("image.exposure", 0.004, "exposure time with motion blur [s]", 0.0, 1.0),
-    Param("image.drop_probability", 0.0, "probability that a frame is lost", 0.0, 1.0),
-    Param("image.latency_frames", 0, "frames of camera latency", 0, 100),
-    Param("image.seed", 0, "seed of noise and dropped frames", 0),
-)
-
-
-def _multiple(x: float, unit: float) -> int | None:
-    """x / unit when it is (nearly) a whole number >= 1, else None."""
-    n = round(x / unit)
-    return n if n >= 1 and abs(n * unit - x) <= 1e-9 * max(1.0, x) else None
-
-
-def world_config(p: dict[str, Any]) -> WorldConfig:
-    """WorldConfig from the checked parameters; raises ParameterError naming a bad one."""
-    kind = p["trajectory.kind"]
-    if kind == "csv":
-        name = p["trajectory.csv"]
-        if not name:
-            raise ParameterError("parameter 'trajectory.csv': needed for trajectory.kind csv")
-        try:
-            kind = name if name.startswith("/") else str(config_path(name))
-        except FileNotFoundError as exc:
-            raise ParameterError(f"parameter 'trajectory.csv': {exc}") from None
-    plane = p["trajectory.plane"]
-    spec = TrajectorySpec(
-        kind=kind,
-        center=tuple(p["trajectory.center"]),
-        amplitude=p["trajectory.amplitude"],
-        frequency=p["trajectory.frequency"],
-        plane=(tuple(plane[:3]), tuple(plane[3:])),
-        step_period=p["trajectory.step_period"],
-        seed=p["trajectory.seed"],
-        relative=p["trajectory.relative"],
-    )
-    try:
-        make_trajectory(spec)
-    except ValueError as exc:
-        raise ParameterError(f"parameter 'trajectory.csv': {exc}") from None
-    try:
-        urdf = p["urdf"] or str(config_path("arm3dof.urdf"))
-    except FileNotFoundError as exc:
-        raise ParameterError(f"parameter 'urdf': {exc}") from None
-    return WorldConfig(
-        urdf=urdf,
-        camera_frame=p["camera_frame"],
-        q0=tuple(p["initial_positions"]),
-        physics_rate=p["physics_rate"],
-        intrinsics=(p["camera.fx"], p["camera.fy"], p["camera.cx"], p["camera.cy"]),
-        resolution=(p["camera.width"], p["camera.height"]),
-        renderer=p["renderer"],
-        target_radius=p["target.radius"],
-        target_rgb=tuple(round(v) for v in p["target.rgb"]),
-        trajectory=spec,
-        image=ImageOptions(
-            noise_sigma=p["image.noise_sigma"],
-            motion_blur=p["image.motion_blur"],
-            exposure=p["image.exposure"],
-            drop_probability=p["image.drop_probability"],
-            latency_frames=p["image.latency_frames"],
-            seed=p["image.seed"],
-        ),
-    )
 
 
 def efforts_from_joint_state(msg: JointState, names: list[str]) -> np.ndarray | str:
@@ -247,13 +112,18 @@ class SimBridge(Node):
         p = declare(self, PARAMS)
         self.params = p
         config = world_config(p)
-        self.steps_per_period = _multiple(p["control_period"], 1.0 / p["physics_rate"])
+        self.steps_per_period = multiple(p["control_period"], 1.0 / p["physics_rate"])
         if self.steps_per_period is None:
             raise ParameterError(
                 "parameter 'control_period': must be a whole number of physics steps "
                 f"(1/physics_rate = {1.0 / p['physics_rate']:g} s)"
             )
-        self.frame_every = _multiple(1.0 / p["camera_rate"], p["control_period"])
+        self.frame_every = multiple(1.0 / p["camera_rate"], p["control_period"])
+        # the stamps of the last frames rendered: a frame delivered image.latency_frames later
+        # carries its capture time, as a camera driver stamps it (stamped on delivery, the
+        # latency was hidden from the controller's compensation: in realtime one frame of it
+        # left the arm 84-104 px off the target in 10 of 10 runs)
+        self.frame_stamps: deque[TimeMsg] = deque(maxlen=p["image.latency_frames"] + 1)
         if self.frame_every is None:
             raise ParameterError(
                 "parameter 'camera_rate': 1/camera_rate must be a whole number of control periods"
@@ -261,18 +131,34 @@ class SimBridge(Node):
         try:
             self.world = World(config)
         except ModelError as exc:
-            name = "camera_frame" if "frame" in str(exc) else "urdf"
+            text = str(exc)
+            name = (
+                ("camera_link" if p["camera_link"] else "camera_frame")
+                if "frame" in text
+                else "joints"
+                if "joint" in text
+                else "urdf"
+            )
             raise ParameterError(f"parameter '{name}': {exc}") from None
-        except ValueError as exc:  # the trajectory was checked in world_config
+        except ValueError as exc:  # the trajectory and hand_eye were checked in world_config
             raise ParameterError(f"parameter 'initial_positions': {exc}") from None
         self.period_ns = round(p["control_period"] * 1e9)
-        self.lockstep = p["time_mode"] == "lockstep"
+        self.mode = p["time_mode"]
+        self.lockstep = self.mode == "lockstep"
+        self.sim_clock = self.mode != "wallclock"  # /clock and sim-time stamps
         self.paused = p["paused"]
-        self.k = 0  # control periods done
+        self.k = 0  # control periods published
         self.awaiting: TimeMsg | None = None  # lockstep: stamp of the period waiting for a command
         self.latest: tuple[np.ndarray, float] | None = None  # command, wall receive time
-        self.arrivals: list[tuple[np.ndarray, float]] = []  # realtime: since the last tick
-        self.held: tuple[np.ndarray, float] | None = None  # realtime: command in force
+        # realtime/wallclock: commands since the last tick (τ, wall receive time, stamp)
+        self.arrivals: list[tuple[np.ndarray, float, TimeMsg | None]] = []
+        self.held: float | None = None  # wall receive time of the command in force
+        self.actuator = Actuator(len(self.world.joint_names))
+        self.delay_steps = round(p["actuation_delay"] / self.world.dt)
+        self.sampled: dict[tuple[int, int], int] = {}  # stamp -> physics step of the sample
+        self.pacer = Pacer(p["control_period"], MAX_LAG)
+        self.rtf_window: tuple[float, float] | None = None  # (wall, sim) of the last report
+        self.lockstep_timeouts = 0
         self.stamped_commands = False  # a JointState command came: arrays no longer answer
         self.finished = False  # ``duration`` reached
         self.camera_info = self._camera_info()
@@ -288,13 +174,21 @@ class SimBridge(Node):
         self.sub_array = self.create_subscription(
             Float64MultiArray, topics.EFFORT_CONTROLLER, self._on_array_command, 10
         )
+        # realtime: a first feature before physics starts (startup_feature)
+        self.feature_seen = not p["startup_feature"]
+        if not self.feature_seen:
+            self.sub_feature = self.create_subscription(
+                PointStamped, topics.FEATURE, self._on_feature, 1
+            )
         watch(self, PARAMS, self._on_change)
 
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.ticker = self.create_timer(p["control_period"], self._tick, clock=wall)
         self.deadline = self.create_timer(p["lockstep_timeout"], self._on_deadline, clock=wall)
         self.deadline.cancel()
-        self.wall_start = time.monotonic()
+        self.pub_diagnostics = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
+        self.create_timer(p["diagnostics_period"], self._report, clock=wall)
+        self.pacer.restart(time.monotonic(), 0.0)
         self.startup = None
         # realtime: physics and the target wait for the first command (or startup_timeout)
         self.holding = not self.lockstep and p["startup_timeout"] > 0
@@ -306,7 +200,8 @@ class SimBridge(Node):
         self.get_logger().info(
             f"{p['time_mode']} bridge: joints {self.world.joint_names}, control period "
             f"{p['control_period']:g} s, {self.steps_per_period} physics steps, camera every "
-            f"{self.frame_every} periods, renderer {p['renderer']}"
+            f"{self.frame_every} periods, renderer {p['renderer']}, actuation delay "
+            f"{self.delay_steps} physics steps"
         )
 
     # --- parameters and inputs ---
@@ -334,6 +229,10 @@ class SimBridge(Node):
             self.stamped_commands = True
         self._on_command(tau, msg.header.stamp)
 
+    def _on_feature(self, msg: PointStamped) -> None:
+        self.feature_seen = True
+        self.destroy_subscription(self.sub_feature)
+
     def _on_array_command(self, msg: Float64MultiArray) -> None:
         self._on_command(efforts_from_array(msg, len(self.world.joint_names)), None)
 
@@ -345,7 +244,7 @@ class SimBridge(Node):
             return
         self.latest = (tau, time.monotonic())
         if not self.lockstep:
-            self.arrivals.append(self.latest)
+            self.arrivals.append((tau, self.latest[1], stamp))
         if not self.lockstep or self.awaiting is None:
             return
         if stamp is None and self.stamped_commands:
@@ -397,6 +296,7 @@ class SimBridge(Node):
         self.deadline.cancel()
         if self.awaiting is None:
             return
+        self.lockstep_timeouts += 1
         self.get_logger().warning(
             f"no effort command for t = {self.k * self.period_ns * 1e-9:.3f} s within "
             f"{self.params['lockstep_timeout']:g} s: zero torque",
@@ -411,12 +311,18 @@ class SimBridge(Node):
         if not self.paused:
             self._begin_period()
 
-    # --- realtime, and lockstep while paused ---
+    # --- realtime and wallclock, and lockstep while paused ---
 
     def _release(self, why: str) -> None:
-        """Realtime: end the start-up hold; physics follows the wall clock from now on."""
+        """Realtime: end the start-up hold; physics follows the wall clock from now on. The
+        newest command received during the hold acts from the first step (spread over the
+        first period by arrival time, the steps before it had zero torque: a kick)."""
         self.holding = False
-        self.wall_start = time.monotonic() - self.world.t
+        self.pacer.restart(time.monotonic(), self.world.t)
+        if self.arrivals:
+            tau, self.held, _ = self.arrivals[-1]
+            self.actuator.send(self.world.steps, tau)
+            self.arrivals.clear()
         self.get_logger().info(f"{why}: physics starts")
 
     def _tick(self) -> None:
@@ -428,45 +334,73 @@ class SimBridge(Node):
         if self.holding and time.monotonic() >= self.startup_deadline:
             self.get_logger().warning("no command or no camera subscriber: starting anyway")
             self._release("startup_timeout")
-        elif self.holding and self.latest and self.pub_image.get_subscription_count():
+        elif (
+            self.holding
+            and self.latest
+            and self.pub_image.get_subscription_count()
+            and self.feature_seen
+        ):
             self._release("first command and a camera subscriber")
         if self.holding:  # the arm and the target stay at t = 0, messages go on
             self.k += 1
-            self._publish(self.get_clock().now().to_msg(), clock=False)
+            self._publish(self._stamp(), clock=self.sim_clock)
             return
         now = time.monotonic()
-        owed = round((now - self.wall_start) / self.world.dt) - self.world.steps
-        limit = MAX_CATCH_UP * self.steps_per_period
-        if owed > limit:
+        spp = self.steps_per_period
+        if self.mode == "wallclock":
+            owed = round(self.pacer.lag(now, self.world.t) / self.world.dt)
+            if owed > MAX_CATCH_UP * spp:
+                self.get_logger().warning(
+                    f"physics {owed * self.world.dt:.3f} s behind the wall clock: dropping it",
+                    throttle_duration_sec=THROTTLE,
+                )
+                self.pacer.start += (owed - MAX_CATCH_UP * spp) * self.world.dt
+                owed = MAX_CATCH_UP * spp
+            self._physics_until(self.world.steps + max(owed, 0), now)
+            self.k += 1
+            self._publish(self._stamp(), clock=False)
+            self._finished()
+            return
+        slipped = self.pacer.slipped
+        if self.pacer.periods_due(now, self.world.t) == 0:
+            return
+        if self.pacer.slipped > slipped:
             self.get_logger().warning(
-                f"physics {owed * self.world.dt:.3f} s behind the wall clock: dropping it",
+                f"physics {self.pacer.slipped - slipped:.3f} s behind the wall clock: running "
+                f"slower than real time ({self.pacer.slipped:.3f} s in all)",
                 throttle_duration_sec=THROTTLE,
             )
-            self.wall_start += (owed - limit) * self.world.dt
-            owed = limit
-        self._physics_until(self.world.steps + owed, now)
+        self._physics_until(self.world.steps + spp, now)
         self.k += 1
-        self._publish(self.get_clock().now().to_msg(), clock=False)
+        self._publish(self._stamp(), clock=True)
         self._finished()
 
     def _physics_until(self, due: int, now: float) -> None:
-        """Realtime: physics up to step ``due``, each command received since the last tick
-        from the step of its arrival on (the delay is the controller's, at most a period)."""
-        dt = self.world.dt
-        for tau, received in self.arrivals:
-            n = min(round((received - self.wall_start) / dt), due) - self.world.steps
-            if n > 0:
-                self.world.step(self._held_torque(received), n * dt)
-            self.held = (tau, received)
+        """Realtime/wallclock: physics up to step ``due``, over the span since the last tick.
+        Each command received since then acts from the step its arrival takes in that span
+        (the delay is the controller's), or from its sample's step plus the actuation delay
+        if that is later; zero torque from the step at which the command in force became
+        older than ``command_timeout``."""
+        k0 = self.world.steps
+        for tau, received, stamp in self.arrivals:
+            self._time_out(received, now, due)
+            arrived = self.pacer.step_in(received, now, k0, due)
+            sample = self.sampled.get((stamp.sec, stamp.nanosec), arrived) if stamp else arrived
+            self.actuator.send(max(arrived, sample + self.delay_steps), tau)
+            self.held = received
         self.arrivals.clear()
-        if due > self.world.steps:
-            self.world.step(self._held_torque(now), (due - self.world.steps) * dt)
+        self._time_out(now, now, due)
+        self.actuator.drive(self.world, k0, due)
+        self.pacer.last = now
 
-    def _held_torque(self, at: float) -> np.ndarray:
-        """Realtime: the command in force at wall time ``at``; zero once it is too old."""
-        if self.held is not None and at - self.held[1] <= self.params["command_timeout"]:
-            return self.held[0]
-        return np.zeros(len(self.world.joint_names))
+    def _time_out(self, at: float, now: float, due: int) -> None:
+        """Zero torque from the step at which the command in force is ``command_timeout`` old,
+        if it is by wall time ``at`` (steps as in :meth:`_physics_until`)."""
+        timeout = self.params["command_timeout"]
+        if self.held is not None and at - self.held > timeout:
+            step = self.pacer.step_in(self.held + timeout, now, self.world.steps, due)
+            self.actuator.send(step, np.zeros(len(self.world.joint_names)))
+            self.held = None
 
     def _fresh_command(self) -> np.ndarray:
         if self.latest is not None:
@@ -478,7 +412,11 @@ class SimBridge(Node):
     # --- shared ---
 
     def _step(self, tau: np.ndarray) -> None:
-        self.world.step(tau, self.steps_per_period * self.world.dt)
+        """Lockstep: one period of physics; ``tau`` acts from the period's start plus the
+        actuation delay (the command before it until then)."""
+        k0 = self.world.steps
+        self.actuator.send(k0 + self.delay_steps, tau)
+        self.actuator.drive(self.world, k0, k0 + self.steps_per_period)
         self.k += 1
 
     def _finished(self) -> bool:
@@ -500,6 +438,41 @@ class SimBridge(Node):
     def _sim_stamp(self) -> TimeMsg:
         return Time(nanoseconds=self.k * self.period_ns).to_msg()
 
+    def _stamp(self) -> TimeMsg:
+        """The stamp of the period published now: sim time, or the wall clock (wallclock)."""
+        return self._sim_stamp() if self.sim_clock else self.get_clock().now().to_msg()
+
+    def _report(self) -> None:
+        """/diagnostics: time mode, sim time, the real-time factor since the last report."""
+        now, sim = time.monotonic(), self.world.t
+        last, self.rtf_window = self.rtf_window, (now, sim)
+        rtf = (sim - last[1]) / (now - last[0]) if last and now > last[0] else math.nan
+        running = not (self.holding or self.finished or self.startup is not None)
+        slow = self.mode == "realtime" and running and rtf < SLOW_RTF
+        message = "finished" if self.finished else "running" if running else "waiting"
+        if slow:
+            message = f"real-time factor {rtf:.2f}: slower than real time"
+        status = DiagnosticStatus(
+            level=DiagnosticStatus.WARN if slow else DiagnosticStatus.OK,
+            name="vtrack/sim_bridge",
+            message=message,
+            hardware_id="sim_bridge",
+            values=[
+                KeyValue(key=k, value=str(v))
+                for k, v in (
+                    ("time_mode", self.mode),
+                    ("sim_time_s", f"{sim:.3f}"),
+                    ("real_time_factor", f"{rtf:.3f}"),
+                    ("slipped_s", f"{self.pacer.slipped:.3f}"),
+                    ("lockstep_timeouts", self.lockstep_timeouts),
+                    ("actuation_delay_steps", self.delay_steps),
+                )
+            ],
+        )
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.pub_diagnostics.publish(msg)
+
     def _publish_clock(self, stamp: TimeMsg) -> None:
         self.pub_clock.publish(ClockMsg(clock=stamp))
 
@@ -507,6 +480,9 @@ class SimBridge(Node):
         if clock:
             self._publish_clock(stamp)
         world = self.world
+        self.sampled[(stamp.sec, stamp.nanosec)] = world.steps
+        if len(self.sampled) > SAMPLES_KEPT:
+            del self.sampled[next(iter(self.sampled))]
         if not self.paused:
             q, dq, tau = world.state()
             msg = JointState(
@@ -519,8 +495,9 @@ class SimBridge(Node):
             self.pub_joints.publish(msg)
         if self.k % self.frame_every == 0:
             image = world.capture()
-            if image is not None:
-                self._publish_image(image, stamp)
+            self.frame_stamps.append(stamp)
+            if image is not None:  # rendered image.latency_frames frames ago: its stamp then
+                self._publish_image(image, self.frame_stamps[0])
         truth = PointStamped()
         truth.header.stamp = stamp
         truth.header.frame_id = world.base_frame
@@ -528,16 +505,13 @@ class SimBridge(Node):
         self.pub_truth.publish(truth)
 
     def _publish_image(self, image: np.ndarray, stamp: TimeMsg) -> None:
-        msg = Image(
-            height=image.shape[0],
-            width=image.shape[1],
-            encoding="rgb8",
-            is_bigendian=0,
-            step=3 * image.shape[1],
-        )
-        msg.data = image.tobytes()
+        encoding = self.params["image.encoding"]
+        data, step = encode(image, encoding)
+        height, width = image.shape[:2]
+        msg = Image(height=height, width=width, encoding=encoding, is_bigendian=0, step=step)
+        msg.data = data
         msg.header.stamp = stamp
-        msg.header.frame_id = self.params["camera_frame"]
+        msg.header.frame_id = camera_link(self.params)
         self.pub_image.publish(msg)
         self.camera_info.header.stamp = stamp
         self.pub_info.publish(self.camera_info)
@@ -546,7 +520,7 @@ class SimBridge(Node):
         cam = self.world.camera
         K = cam.K
         info = CameraInfo(width=cam.width, height=cam.height, distortion_model="plumb_bob")
-        info.header.frame_id = self.params["camera_frame"]
+        info.header.frame_id = camera_link(self.params)
         info.k = K.ravel().tolist()
         info.d = [0.0] * 5
         info.r = np.eye(3).ravel().tolist()

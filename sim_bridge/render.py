@@ -214,3 +214,20 @@ class ImageEffects:
         r, c = self._rng.integers(0, (h, w))
         noise = self._noise[r : r + h, c : c + w]
         return cv2.add(image.astype(np.int16), cv2.merge([noise] * 3), dtype=cv2.CV_8U)
+
+
+ENCODINGS = ("rgb8", "bayer_rggb8")
+
+
+def encode(image: np.ndarray, encoding: str) -> tuple[bytes, int]:
+    """The bytes of an (H, W, 3) rgb8 frame in ``encoding`` and its row step [bytes].
+
+    ``bayer_rggb8``: the colour filter mosaic of a raw camera, one byte a pixel (a third of
+    the bytes to move): R at even rows and columns, B at odd rows and columns, G elsewhere.
+    """
+    if encoding == "rgb8":
+        return image.tobytes(), 3 * image.shape[1]
+    mosaic = image[:, :, 1].copy()
+    mosaic[0::2, 0::2] = image[0::2, 0::2, 0]
+    mosaic[1::2, 1::2] = image[1::2, 1::2, 2]
+    return mosaic.tobytes(), image.shape[1]

@@ -1,5 +1,10 @@
 """ROS-free PyBullet world: the URDF's arm with geared motors, the eye-in-hand camera, a target.
 
+The URDF is any robot's (``package://`` meshes and URDF URIs resolved, missing meshes replaced
+by primitives with one warning, see :mod:`sim_bridge.urdf`); ``joints`` are the controlled
+joints, the URDF's other movable joints are locked (fixed joints for Bullet, locked joints
+for pinocchio) at their initial positions.
+
 Physics (one :class:`Arm` per Bullet client, DIRECT mode, fixed base, gravity −9.81 z):
 
 - Bullet's default joint motors are disabled (VELOCITY_CONTROL, force 0), link linear and
@@ -21,7 +26,8 @@ Physics (one :class:`Arm` per Bullet client, DIRECT mode, fixed base, gravity �
   with a warning; the moments about an axis that can only turn about another are free.
 
 Camera poses come from the URDF's forward kinematics (pinocchio, double precision) at the
-camera frame, which must be an optical frame (+z forward, +x right, +y down).
+camera frame (the link the camera is mounted on) times ``hand_eye``, the optical frame
+(+z forward, +x right, +y down) in that link, as the controller mounts it.
 """
 
 from __future__ import annotations
@@ -34,15 +40,23 @@ from collections import deque
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
+from typing import Any
 
-import cv2
 import numpy as np
 import pybullet
 from pybullet_utils.bullet_client import BulletClient
 
 from sim_bridge.render import DiscRenderer, ImageEffects, TinyRenderer, View
-from vtrack_ros.core.camera import PAPER_INTRINSICS, PAPER_RESOLUTION, Camera
-from vtrack_ros.core.robot import RobotModel
+from sim_bridge.scene import build_scene
+from sim_bridge.urdf import bullet_urdf
+from vtrack_ros.core.camera import PAPER_INTRINSICS, PAPER_RESOLUTION, Camera, hand_eye_pose
+from vtrack_ros.core.description import (
+    MOVABLE,
+    RobotDescription,
+    locked_positions,
+    read_urdf,
+)
+from vtrack_ros.core.robot import ModelError, RobotModel
 from vtrack_ros.core.trajectories import TrajectorySpec, make_trajectory
 from vtrack_ros.paths import config_path
 
@@ -64,8 +78,12 @@ class ImageOptions:
 
 @dataclass(frozen=True)
 class WorldConfig:
-    urdf: str = field(default_factory=lambda: str(config_path("arm3dof.urdf")))
-    camera_frame: str = "camera_optical_frame"
+    urdf: str = field(default_factory=lambda: str(config_path("arm3dof.urdf")))  # or a URI
+    camera_frame: str = "camera_optical_frame"  # the link the camera is mounted on
+    hand_eye: tuple[float, ...] = ()  # optical frame in camera_frame, 16 row-major; () = I
+    joints: tuple[str, ...] = ()  # controlled joints; () = every movable joint, URDF order
+    # initial positions: of the controlled joints (joints order), or of every movable joint
+    # (URDF order; the others are locked there); the others default to 0 clipped to limits
     q0: tuple[float, ...] = (0.05, 0.0, 0.0)
     physics_rate: float = 1000.0  # Hz
     intrinsics: tuple[float, float, float, float] = PAPER_INTRINSICS  # fx, fy, cx, cy [px]
@@ -76,15 +94,28 @@ class WorldConfig:
     trajectory: TrajectorySpec = field(default_factory=TrajectorySpec)
     image: ImageOptions = field(default_factory=ImageOptions)
 
+    @classmethod
+    def of(cls, robot: RobotDescription, **changes: Any) -> WorldConfig:
+        """The world of a robot description: its URDF, joints, camera mount, start pose and
+        the target placed by it (``changes``: other fields; a trajectory is placed too)."""
+        spec = robot.place(changes.pop("trajectory", TrajectorySpec()))
+        return cls(
+            urdf=str(robot.urdf_path),
+            camera_frame=robot.camera_link,
+            hand_eye=tuple(robot.hand_eye_list),
+            joints=robot.joints,
+            q0=tuple(robot.q0.tolist()),
+            trajectory=spec,
+            **changes,
+        )
+
 
 class Arm:
     """The URDF's arm in a Bullet client, with motor armature and viscous friction (see top)."""
 
-    def __init__(self, client: BulletClient, model: RobotModel, urdf: str) -> None:
+    def __init__(self, client: BulletClient, model: RobotModel, body: int, xml: str) -> None:
         self.client = client
-        self.body = client.loadURDF(
-            urdf, useFixedBase=True, flags=pybullet.URDF_USE_INERTIA_FROM_FILE
-        )
+        self.body = body
         infos = [client.getJointInfo(self.body, j) for j in range(client.getNumJoints(self.body))]
         moving = [i for i in infos if i[2] != pybullet.JOINT_FIXED]
         self.joints = [i[0] for i in moving]
@@ -101,13 +132,14 @@ class Arm:
             client.changeDynamics(
                 self.body, link, linearDamping=0.0, angularDamping=0.0, jointDamping=0.0
             )
-        _repair_inertias(client, self.body, urdf, [i[12].decode() for i in infos])
+        _repair_inertias(client, self.body, xml, [i[12].decode() for i in infos])
         n = len(self.joints)
         client.setJointMotorControlArray(
             self.body, self.joints, pybullet.VELOCITY_CONTROL, forces=[0.0] * n
         )
         self._zero = [0.0] * n
         self._Ia = np.diag(self.armature)
+        self._has_armature = bool(np.any(self.armature))
         # the per-step calls, bound once (BulletClient builds a partial on every access)
         cid = client._client
         self._mass = partial(pybullet.calculateMassMatrix, self.body, physicsClientId=cid)
@@ -136,16 +168,18 @@ class Arm:
 
         Returns the new state (q, dq).
         """
-        ql, dql = q.tolist(), dq.tolist()
-        H = np.array(self._mass(ql))
-        bias = np.array(self._bias(ql, dql, self._zero))
-        qdd = np.linalg.solve(H + self._Ia, tau - bias - self.friction * dq)
-        self._torque(forces=(tau - self.friction * dq - self.armature * qdd).tolist())
+        applied = tau - self.friction * dq
+        if self._has_armature:  # without armature Bullet's own dynamics are the arm's
+            ql, dql = q.tolist(), dq.tolist()
+            H = np.array(self._mass(ql))
+            bias = np.array(self._bias(ql, dql, self._zero))
+            applied = applied - self.armature * np.linalg.solve(H + self._Ia, applied - bias)
+        self._torque(forces=applied.tolist())
         self._step()
         return self.state()
 
 
-def _repair_inertias(client: BulletClient, body: int, urdf: str, links: list[str]) -> None:
+def _repair_inertias(client: BulletClient, body: int, xml: str, links: list[str]) -> None:
     """Give links whose URDF inertia Bullet zeroed (not physically possible) a valid one.
 
     A principal moment larger than the sum of the other two is met by raising the other two
@@ -154,7 +188,7 @@ def _repair_inertias(client: BulletClient, body: int, urdf: str, links: list[str
     """
     tensors = {
         link.get("name"): link.find("inertial/inertia")
-        for link in ET.parse(urdf).getroot().iter("link")
+        for link in ET.fromstring(xml).findall("link")
     }
     for index, link in enumerate(links):
         info = client.getDynamicsInfo(body, index)
@@ -193,21 +227,31 @@ class World:
         if cfg.renderer not in RENDERERS:
             raise ValueError(f"renderer {cfg.renderer!r}: use one of {', '.join(RENDERERS)}")
         self.dt = 1.0 / cfg.physics_rate
-        self.model = RobotModel.from_urdf(cfg.urdf, cfg.camera_frame)
+        path, xml, root = read_urdf(cfg.urdf)
+        movable = [j.get("name") for j in root.findall("joint") if j.get("type") in MOVABLE]
+        joints = list(cfg.joints) or movable
+        for name in joints:
+            if name not in movable:
+                raise ModelError(f"joint {name!r} is not a movable joint of the URDF: {movable}")
+        q_init, locked = _initial_positions(root, movable, joints, cfg.q0)
+        self.model = RobotModel.from_urdf(xml, cfg.camera_frame, joints, locked=locked)
+        self.hand_eye = hand_eye_pose(np.reshape(cfg.hand_eye, (4, 4)) if cfg.hand_eye else None)
         self.camera = Camera.from_intrinsics(*cfg.intrinsics, *cfg.resolution)
         self.trajectory = make_trajectory(cfg.trajectory)
-        q0 = np.asarray(cfg.q0, dtype=float)
-        if q0.shape != (self.model.n,):
-            raise ValueError(f"q0 needs {self.model.n} joint angles, got {len(q0)}")
         self.client = BulletClient(connection_mode=pybullet.DIRECT)
         c = self.client
         c.setGravity(0.0, 0.0, -9.81)
         c.setTimeStep(self.dt)
         c.setPhysicsEngineParameter(numSubSteps=0, deterministicOverlappingPairs=1)
-        self.arm = Arm(c, self.model, cfg.urdf)
-        self.arm.reset(q0)
+        body, bullet_xml = _load(c, xml, path.parent, locked)
+        self.arm = Arm(c, self.model, body, bullet_xml)
+        self._joint_names = joints
+        # orders: world (joints), arm (Bullet's), pinocchio (the model's)
+        self._w_from_a = [self.arm.joint_names.index(n) for n in joints]
+        self._a_from_w = [joints.index(n) for n in self.arm.joint_names]
         self._pin_order = [self.arm.joint_names.index(n) for n in self.model.joint_names]
-        self._target = _build_scene(c, cfg.target_radius, cfg.target_rgb)
+        self.arm.reset(np.array([q_init[n] for n in self.arm.joint_names]))
+        self._target = build_scene(c, cfg.target_radius, cfg.target_rgb)
         self._steps = 0
         self._tau = np.zeros(len(self.arm.joints))
         self._q, self._dq = self.arm.state()
@@ -233,7 +277,8 @@ class World:
 
     @property
     def joint_names(self) -> list[str]:
-        return self.arm.joint_names
+        """The controlled joints: the order of every joint vector of this class."""
+        return list(self._joint_names)
 
     @property
     def base_frame(self) -> str:
@@ -258,25 +303,33 @@ class World:
         tau = np.asarray(tau, dtype=float)
         if tau.shape != self._tau.shape or not np.all(np.isfinite(tau)):
             raise ValueError(f"torque must be {len(self._tau)} finite numbers, got {tau}")
-        self._tau = np.clip(tau, -self.arm.effort_limit, self.arm.effort_limit)
+        self._tau = np.clip(tau[self._a_from_w], -self.arm.effort_limit, self.arm.effort_limit)
         for _ in range(max(1, round(duration / self.dt))):
             self._q, self._dq = self.arm.step(self._q, self._dq, self._tau)
             self._steps += 1
             self._history.append(self._q)
-        return self._tau.copy()
+        return self._tau[self._w_from_a]
+
+    def advance(self, tau: np.ndarray, duration: float) -> None:
+        """:meth:`step` without its result: the plant interface that
+        :class:`vtrack_ros.core.plant.Actuator` drives (commands in flight)."""
+        self.step(tau, duration)
 
     def state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """q, q̇ (n,) now, and the torque (n,) applied over the last step."""
-        return self._q.copy(), self._dq.copy(), self._tau.copy()
+        """q, q̇ (n,) now, and the torque (n,) applied over the last step (joints order)."""
+        w = self._w_from_a
+        return self._q[w], self._dq[w], self._tau[w]
 
     def target(self, t: float | None = None) -> np.ndarray:
         """Target centre (3,) in the base frame at ``t`` (default: now)."""
         return self.trajectory.position(self.t if t is None else t)
 
     def camera_pose(self, q: np.ndarray | None = None) -> np.ndarray:
-        """Camera (optical frame) pose T_wc (4, 4) in the base frame at q (default: now)."""
+        """Camera (optical frame) pose T_wc (4, 4) in the base frame at q (default: now).
+
+        ``q`` (n,) in Bullet's joint order (the history's), not the joints order."""
         q = self._q if q is None else np.asarray(q, dtype=float)
-        return self.model.frame_pose(q[self._pin_order], self.config.camera_frame)
+        return self.model.frame_pose(q[self._pin_order], self.config.camera_frame) @ self.hand_eye
 
     def views(self) -> list[View]:
         """The views of the frame taken now: one, or BLUR_SAMPLES across the exposure."""
@@ -309,92 +362,47 @@ class World:
         self.close()
 
 
-# A room around the arm: textured walls and floor, no red (the target's colour).
-ROOM_HALF = 2.0  # m, half the side of the square room centred on the base
-ROOM_HEIGHT = 2.5  # m
-PALETTE = np.array(
-    [(70, 110, 160), (90, 150, 90), (200, 190, 120), (130, 130, 140), (60, 80, 70),
-     (170, 180, 200), (110, 95, 150), (215, 215, 205), (40, 60, 90)],
-    dtype=np.uint8,
-)  # fmt: skip
+def _initial_positions(
+    root: ET.Element, movable: list[str], joints: list[str], q0: tuple[float, ...]
+) -> tuple[dict[str, float], dict[str, float]]:
+    """Initial position of every movable joint, and those of the locked (not controlled) ones.
 
-
-def wall_texture(size: int = 1536, tiles: int = 48, seed: int = 1) -> np.ndarray:
-    """A fixed pattern of coloured tiles with dark seams and a soft gradient (size, size, 3)."""
-    rng = np.random.default_rng(seed)
-    grid = PALETTE[rng.integers(0, len(PALETTE), size=(tiles, tiles))]
-    image = np.kron(grid, np.ones((size // tiles, size // tiles, 1), dtype=np.uint8))
-    shade = np.linspace(0.8, 1.0, size)[:, None, None]
-    image = (image * shade).astype(np.uint8)
-    seam = np.arange(size) % (size // tiles) < 2
-    image[seam] = 30
-    image[:, seam] = 30
-    return image
-
-
-def floor_texture(size: int = 1024, squares: int = 32) -> np.ndarray:
-    """A grey and beige checkerboard (size, size, 3)."""
-    k = np.indices((squares, squares)).sum(axis=0) % 2
-    colours = np.array([(150, 140, 120), (95, 95, 100)], dtype=np.uint8)
-    return np.kron(colours[k], np.ones((size // squares, size // squares, 1), dtype=np.uint8))
-
-
-def _build_scene(client: BulletClient, radius: float, rgb: tuple[int, int, int]) -> int:
-    """Room (4 walls, floor) and the target sphere, visual only; returns the sphere's id."""
-    c = client
-    with tempfile.TemporaryDirectory() as tmp:
-        textures = {}
-        for name, image in (("wall", wall_texture()), ("floor", floor_texture())):
-            path = str(Path(tmp) / f"{name}.png")
-            cv2.imwrite(path, image[:, :, ::-1])
-            textures[name] = c.loadTexture(path)
-    h, z = ROOM_HALF, ROOM_HEIGHT
-    quads = [  # corners counter-clockwise seen from inside the room
-        ("floor", [(-h, -h, 0), (h, -h, 0), (h, h, 0), (-h, h, 0)]),
-        ("wall", [(h, h, 0), (h, -h, 0), (h, -h, z), (h, h, z)]),
-        ("wall", [(-h, h, 0), (h, h, 0), (h, h, z), (-h, h, z)]),
-        ("wall", [(-h, -h, 0), (-h, h, 0), (-h, h, z), (-h, -h, z)]),
-        ("wall", [(h, -h, 0), (-h, -h, 0), (-h, -h, z), (h, -h, z)]),
-    ]
-    for texture, corners in quads:
-        p = np.array(corners, dtype=float)
-        normal = np.cross(p[1] - p[0], p[3] - p[0])
-        shape = c.createVisualShape(
-            c.GEOM_MESH,
-            vertices=p.tolist(),
-            indices=[0, 1, 2, 0, 2, 3],
-            uvs=[(0, 0), (1, 0), (1, 1), (0, 1)],
-            normals=[(normal / np.linalg.norm(normal)).tolist()] * 4,
-            rgbaColor=[1, 1, 1, 1],
-        )
-        body = c.createMultiBody(baseMass=0.0, baseVisualShapeIndex=shape)
-        c.changeVisualShape(body, -1, textureUniqueId=textures[texture])
-    vertices, indices = sphere_mesh(radius)
-    sphere = c.createVisualShape(
-        c.GEOM_MESH,
-        vertices=vertices.tolist(),
-        indices=indices.tolist(),
-        normals=(vertices / radius).tolist(),
-        rgbaColor=[v / 255.0 for v in rgb] + [1.0],
-    )
-    return c.createMultiBody(baseMass=0.0, baseVisualShapeIndex=sphere, basePosition=[0, 0, -100])
-
-
-def sphere_mesh(
-    radius: float, rings: int = 32, segments: int = 64
-) -> tuple[np.ndarray, np.ndarray]:
-    """A fine UV sphere: vertices (V, 3) and triangle indices (3 T,), counter-clockwise.
-
-    PyBullet's own sphere is a coarse polygon; this one's outline is within 0.1 % of a circle.
+    ``q0``: the controlled joints' (``joints`` order) or every movable joint's (URDF order).
     """
-    theta = np.linspace(0.0, np.pi, rings + 1)[:, None]
-    phi = np.linspace(0.0, 2.0 * np.pi, segments + 1)[None, :]
-    xyz = np.stack(
-        [np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta) + 0 * phi], -1
-    )
-    vertices = radius * xyz.reshape(-1, 3)
-    i, j = np.meshgrid(np.arange(rings), np.arange(segments), indexing="ij")
-    a = i * (segments + 1) + j
-    b = a + segments + 1
-    triangles = np.concatenate([np.stack([a, b, a + 1], -1), np.stack([a + 1, b, b + 1], -1)])
-    return vertices, triangles.reshape(-1).astype(int)
+    if len(q0) == len(joints):
+        given = dict(zip(joints, q0, strict=True))
+        locked = locked_positions(root, joints)
+    elif len(q0) == len(movable):
+        given = dict(zip(movable, q0, strict=True))
+        locked = {j: float(v) for j, v in given.items() if j not in joints}
+    else:
+        raise ValueError(
+            f"q0 needs {len(joints)} joint angles ({', '.join(joints)}) or {len(movable)} "
+            f"(every movable joint), got {len(q0)}"
+        )
+    if not all(math.isfinite(v) for v in q0):
+        raise ValueError(f"q0 must be finite, got {list(q0)}")
+    return {**locked, **{j: float(v) for j, v in given.items()}}, locked
+
+
+def _load(
+    client: BulletClient, xml: str, base_dir: Path, locked: dict[str, float]
+) -> tuple[int, str]:
+    """Load the URDF into Bullet (see :mod:`sim_bridge.urdf`): the body and the XML loaded;
+    one warning names the meshes replaced by primitives."""
+    text, replaced = bullet_urdf(xml, base_dir, locked)
+    if replaced:
+        warnings.warn(
+            f"URDF meshes not found or not loadable, replaced by primitives: {', '.join(replaced)}",
+            stacklevel=3,
+        )
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "robot.urdf"
+        path.write_text(text)
+        try:
+            body = client.loadURDF(
+                str(path), useFixedBase=True, flags=pybullet.URDF_USE_INERTIA_FROM_FILE
+            )
+        except pybullet.error as exc:
+            raise ModelError(f"PyBullet cannot load the URDF: {exc}") from None
+    return body, text

@@ -7,6 +7,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -68,6 +69,9 @@ class Processes:
             try:
                 proc.wait(timeout)
             except subprocess.TimeoutExpired:
+                # where it hangs, into its log (runtime.run registers SIGUSR1 to dump stacks)
+                os.kill(proc.pid, signal.SIGUSR1)
+                time.sleep(1.0)
                 os.killpg(proc.pid, signal.SIGKILL)
                 proc.wait(5)
         return proc.returncode

@@ -286,6 +286,15 @@ def test_phi_normalised_only_when_scales_differ() -> None:
     np.testing.assert_allclose(out, [[1.0, 1.0, 0.0], [2.0, 1.5, 1.0]])
 
 
+def test_phi_starting_at_round_off_of_zero_is_not_divided_by_it() -> None:
+    # the Z1 demo's bag: a parameter 0 in the URDF read 1e-17 at its first sample, and the
+    # figure showed it at 3e14 times its start
+    phi = np.array([[1e-17, 2.0, 0.01], [0.5, 3.0, 0.02]])
+    out, divided = plot.normalised(phi)
+    assert divided
+    np.testing.assert_allclose(out[:, 0], [2e-17, 1.0])  # divided by its peak 0.5, not 1e-17
+
+
 def test_most_changed_prefers_parameters_with_an_initial_value() -> None:
     t = np.linspace(0.0, 1.0, 11)[:, None]
     phi = np.hstack([0 * t + 2.0, 0.5 * t, 1.0 + 0.01 * t, 1.0 + 0.3 * t, 3.0 - 0.6 * t])

@@ -72,7 +72,8 @@ def test_simulate_command_writes_summary_and_time_series(tmp_path, capsys):
         assert key in summary
     assert summary["diverged"] is False
     series = np.load(tmp_path / "timeseries.npz")
-    assert series["dy"].shape == (301, 2) and series["phi_hat"].shape == (301, 36)
+    assert series["dy"].shape == (301, 2)
+    assert series["phi_hat"].shape == (301, 13 * 3)  # per joint 10 + armature, viscous, Coulomb
     assert "RMS" in capsys.readouterr().out
 
 
@@ -93,3 +94,59 @@ def test_the_arm_settles_after_every_step_of_the_target():
     error = np.linalg.norm(result.dy, axis=1)
     for t_step in (0.0, 4.0, 8.0, 12.0, 16.0):
         assert error[round((t_step + 1.5) * 100)] < 1.0, f"not settled after the step at {t_step} s"
+
+
+@pytest.mark.parametrize("robot", ["ur5", "panda"])
+def test_other_robots_start_with_the_target_at_the_principal_point(robot):
+    """The description places the target on the optical axis at q0 and the plant, the
+    controller's model and the camera mount come from it: with a static target and exact
+    parameters the image error starts at 0 and stays there (measured: 4e-13 px at t = 0,
+    3e-12 px max over 1 s: rounding only)."""
+    static = {"trajectory": TrajectorySpec(kind="static"), "controller_type": "no_adaptation"}
+    settings = SimSettings(**{**SIM, **static, "robot": robot, "duration": 1.0, "settle": 0.0})
+    result = simulate.run(settings, GAINS)
+    assert np.linalg.norm(result.dy[0]) < 1e-9
+    assert result.summary["image_error_max_px"] < 1e-9
+    assert result.summary["robot"] == robot and result.summary["joint_limit_excess_rad"] == {}
+    assert result.q.shape[1] == {"ur5": 6, "panda": 7}[robot]
+
+
+def test_simulate_command_takes_a_robot_file(tmp_path, capsys):
+    """--robot FILE.yaml: here the arm3dof turned 0.1 rad, the target on its optical axis."""
+    robot = tmp_path / "turned.yaml"
+    robot.write_text(
+        f"urdf: {simulate.config_path('arm3dof.urdf')}\n"
+        "camera_link: camera_optical_frame\nq0: [0.1, 0.0, 0.0]\n"
+    )
+    code = simulate.main(
+        ["--robot", str(robot), "--trajectory", "static", "--duration", "1", "--settle", "0"]
+    )
+    out = capsys.readouterr().out
+    assert code == 0 and "(turned)" in out
+    assert simulate.main(["--robot", "nao", "--duration", "1"]) == 2
+    assert "unknown robot 'nao'" in capsys.readouterr().out
+
+
+def test_an_arm_nobody_ships_tracks_from_a_robot_yaml_with_the_shipped_gains(tmp_path):
+    """Issue 11: a robot YAML written here for the Unitree Z1 of example-robot-data (no config
+    of this package knows it), run by `vtrack simulate --robot FILE.yaml` with the shipped
+    config/controller.yaml. Measured over t >= 2 s of 4 s: 0.783 px exact, 1.344 px with
+    0.5x parameters, no_adaptation at 0.5x 66 px (diverged)."""
+    robot = tmp_path / "z1.yaml"
+    robot.write_text(
+        "urdf: package://example-robot-data/robots/z1_description/urdf/z1.urdf\n"
+        "joints: [joint1, joint2, joint3, joint4, joint5, joint6]  # the gripper locked\n"
+        "camera_link: link06\n"
+        "hand_eye: [0, 0, 1, 0.05, -1, 0, 0, 0, 0, -1, 0, 0.03, 0, 0, 0, 1]\n"
+        "q0: [0.0, 1.2, -1.0, -0.2, 0.0, 0.0]\n"
+    )
+    base = {**SIM, "robot": str(robot), "duration": 4.0, "settle": 2.0}
+    exact = simulate.run(SimSettings(**base), GAINS).summary
+    half = simulate.run(SimSettings(**{**base, "param_scale": 0.5}), GAINS).summary
+    no_adaptation = {"param_scale": 0.5, "controller_type": "no_adaptation"}
+    frozen = simulate.run(SimSettings(**{**base, **no_adaptation}), GAINS).summary
+    assert exact["robot"] == "z1" and not exact["diverged"] and not half["diverged"]
+    assert exact["image_error_rms_px"] <= 1.0
+    assert half["image_error_rms_px"] <= 2 * 1.344
+    assert frozen["diverged"] or frozen["image_error_rms_px"] >= 10 * half["image_error_rms_px"]
+    assert exact["joint_limit_excess_rad"] == {} and half["joint_limit_excess_rad"] == {}

@@ -17,6 +17,7 @@ from ros_probe import spin_until
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, JointState
 from std_msgs.msg import Float64MultiArray
+from visualization_msgs.msg import MarkerArray
 
 from vtrack_ros import topics
 from vtrack_ros.core.camera import Camera
@@ -24,9 +25,10 @@ from vtrack_ros.core.controller import TrackingController
 from vtrack_ros.core.estimators import FeatureRates
 from vtrack_ros.core.gains import ControllerOptions, Gains
 from vtrack_ros.core.robot import RobotModel
+from vtrack_ros.nodes import markers
 from vtrack_ros.nodes.controller_node import ControllerNode
 from vtrack_ros.nodes.params import ParameterError
-from vtrack_ros.nodes.runtime import stamp
+from vtrack_ros.nodes.runtime import WARN, stamp
 from vtrack_ros.paths import config_path
 
 pytestmark = pytest.mark.ros
@@ -66,6 +68,7 @@ class Peer:
         self.objects: list[PointStamped] = []
         self.phi: list[Float64MultiArray] = []
         self.diagnostics: list[DiagnosticArray] = []
+        self.markers: list[MarkerArray] = []
         sub = self.node.create_subscription
         sub(JointState, topics.EFFORT_COMMAND, self.efforts.append, 100)
         sub(Float64MultiArray, topics.EFFORT_CONTROLLER, self.arrays.append, 100)
@@ -73,6 +76,7 @@ class Peer:
         sub(PointStamped, topics.OBJECT_ESTIMATE, self.objects.append, 100)
         sub(Float64MultiArray, topics.PHI_HAT, self.phi.append, 100)
         sub(DiagnosticArray, topics.DIAGNOSTICS, self.diagnostics.append, 100)
+        sub(MarkerArray, markers.TOPIC, self.markers.append, 100)
 
     def send_joints(self, t: float, q, qd, names=("extra", "joint2", "joint3", "joint1")) -> None:
         """A joint state in a scrambled order with an extra joint (matched by name)."""
@@ -146,6 +150,26 @@ class Lockstep:
         return next(e for e in self.peer.efforts if ns(e) == t_ns)
 
 
+def started_with_camera(
+    context, t: float, **params
+) -> tuple[ControllerNode, Peer, SingleThreadedExecutor, Lockstep]:
+    """A node in lockstep at clock ``t`` that has its camera model (camera_info sent)."""
+    node, peer, executor = start(context, **params)
+    drive = Lockstep(node, peer, executor)
+    drive.clock(t)
+    peer.send_info()
+    assert spin_until(executor, lambda: node.camera_ready, 5.0)
+    return node, peer, executor, drive
+
+
+def reference_core() -> tuple[TrackingController, FeatureRates]:
+    """The core and rate estimator a default node runs, to compare its torques with."""
+    core = TrackingController(
+        ROBOT, CAMERA, Gains(), ControllerOptions("paper", ROBOT.effort_limit)
+    )
+    return core, FeatureRates("ego_motion", 0.1, 2, 5000.0)
+
+
 LOCKSTEP = dict(
     use_sim_time=True,
     sync_inputs=True,
@@ -158,17 +182,9 @@ LOCKSTEP = dict(
 
 @pytest.mark.timeout(60)
 def test_lockstep_torque_equals_the_core_with_a_gain_change_and_bad_messages(context) -> None:
-    node, peer, executor = start(context, **LOCKSTEP)
-    drive = Lockstep(node, peer, executor)
     t0 = 2.0
-    drive.clock(t0 - 0.01)
-    peer.send_info()
-    assert spin_until(executor, lambda: node.camera_ready, 5.0)
-
-    core = TrackingController(
-        ROBOT, CAMERA, Gains(), ControllerOptions("paper", ROBOT.effort_limit)
-    )
-    rates = FeatureRates("ego_motion", 0.1, 2, 5000.0)
+    node, peer, executor, drive = started_with_camera(context, t0 - 0.01, **LOCKSTEP)
+    core, rates = reference_core()
     order = [ROBOT.joint_names.index(j) for j in LOCKSTEP["joints"]]
     expected, got = [], []
     for k in range(40):
@@ -177,7 +193,8 @@ def test_lockstep_torque_equals_the_core_with_a_gain_change_and_bad_messages(con
         if k == 20:  # ros2 param set, applied from this step on
             results = node.set_parameters([Parameter("K1", value=[2.0, 1.5, 3.0])])
             assert results[0].successful, results[0].reason
-            core.set_gains(core.gains.with_values(K1=[2.0, 1.5, 3.0]))
+            # given in the joints order [joint3, joint1, joint2]: joint1 1.5, joint2 3, joint3 2
+            core.set_gains(core.gains.with_values(K1=[1.5, 3.0, 2.0]))
         if k == 10:  # malformed messages: dropped, no effect on the result
             bad = JointState(name=["joint1", "joint2", "joint3"], position=[0.0, np.nan, 0.0])
             bad.velocity = [0.0, 0.0, 0.0]
@@ -217,20 +234,21 @@ def test_lockstep_torque_equals_the_core_with_a_gain_change_and_bad_messages(con
     last = {kv.key: kv.value for kv in peer.statuses()[-1].values}
     assert last["state"] == "tracking" and int(last["steps"]) > 0
 
+    # the periodic reports repeat it, for a subscriber that matched after the event message
+    def repeated() -> bool:
+        values = [{kv.key: kv.value for kv in s.values} for s in peer.statuses()]
+        return any("event" not in v and v.get("last_event") == "waiting -> tracking: inputs fresh"
+                   for v in values)  # fmt: skip
+
+    assert spin_until(executor, repeated, 3.0)
+
 
 @pytest.mark.timeout(60)
 def test_lockstep_camera_at_half_rate_answers_after_sync_wait_like_the_core(context) -> None:
     """Every other period has no frame: the node waits sync_wait, then steps on the older
     feature (extrapolated by the rate estimator), exactly as the core does."""
-    node, peer, executor = start(context, **{**LOCKSTEP, "sync_wait": 0.05})
-    drive = Lockstep(node, peer, executor)
-    drive.clock(0.99)
-    peer.send_info()
-    assert spin_until(executor, lambda: node.camera_ready, 5.0)
-    core = TrackingController(
-        ROBOT, CAMERA, Gains(), ControllerOptions("paper", ROBOT.effort_limit)
-    )
-    rates = FeatureRates("ego_motion", 0.1, 2, 5000.0)
+    node, _, _, drive = started_with_camera(context, 0.99, **{**LOCKSTEP, "sync_wait": 0.05})
+    core, rates = reference_core()
     order = [ROBOT.joint_names.index(j) for j in LOCKSTEP["joints"]]
     for k in range(16):
         t = 1.0 + 0.01 * k
@@ -259,7 +277,14 @@ def test_lockstep_outside_the_image_holds_and_a_core_fault_recovers(context, mon
     order = [ROBOT.joint_names.index(j) for j in LOCKSTEP["joints"]]
 
     def hold_torque(q, qd, damping=0.3):
-        tau = ROBOT.gravity_regressor(q) @ node.controller.phi_hat - damping * qd
+        """Gravity of φ̂ with each mass at least 10 % of its initial one (centre of mass
+        kept), minus damping, clipped; gravity depends on m and m c only."""
+        phi = node.controller.phi_hat.copy()
+        for i in range(3):
+            m, m0 = phi[10 * i], ROBOT.phi[10 * i]
+            if m < 0.1 * m0:
+                phi[10 * i : 10 * i + 4] *= 0.1 * m0 / m
+        tau = ROBOT.gravity_regressor(q) @ phi - damping * qd
         return np.clip(tau, -ROBOT.effort_limit, ROBOT.effort_limit)[order]
 
     for _ in range(5):
@@ -312,6 +337,16 @@ def test_lockstep_outside_the_image_holds_and_a_core_fault_recovers(context, mon
     assert any(s.level == bytes([2]) for s in peer.statuses())  # ERROR while in fault
 
 
+def holds(peer: Peer, executor: SingleThreadedExecutor, count: int) -> list[str]:
+    """The node's first ``count`` "tracking -> hold: why" events (waits for them)."""
+
+    def found() -> list[str]:
+        return [e for e in peer.events() if e.startswith("tracking -> hold")]
+
+    assert spin_until(executor, lambda: len(found()) >= count, 2.0), peer.events()
+    return found()
+
+
 @pytest.mark.timeout(60)
 def test_timer_mode_rate_hold_on_lost_target_and_stale_joints_and_recovery(context) -> None:
     """Wall time, 50 Hz timer: the inputs come and go; the states follow."""
@@ -348,7 +383,9 @@ def test_timer_mode_rate_hold_on_lost_target_and_stale_joints_and_recovery(conte
 
     feed(0.4, True, False)  # the target is lost
     assert node.supervisor.state.value == "hold"
-    assert "target lost" in node.supervisor.reason
+    # why it went to hold (the reason now may since be a late joint state on a busy machine:
+    # a 0.1 s spin pause made it "joint states stale" in one CI run)
+    assert "target lost" in holds(peer, executor, 1)[0]
     n = len(peer.efforts)
     feed(0.1, True, False)
     assert len(peer.efforts) > n  # still commanding while holding
@@ -359,7 +396,7 @@ def test_timer_mode_rate_hold_on_lost_target_and_stale_joints_and_recovery(conte
     assert node.supervisor.state.value == "tracking"
     feed(0.4, False, True)  # joint states stop
     assert node.supervisor.state.value == "hold"
-    assert "joint states stale" in node.supervisor.reason
+    assert "joint states stale" in holds(peer, executor, 2)[1]
     n = len(peer.efforts)
     feed(0.1, False, True)
     assert len(peer.efforts) > n
@@ -428,7 +465,7 @@ def test_bad_parameters_are_refused_naming_them(context, params: dict, name: str
         ControllerNode(context=context, parameter_overrides=overrides)
 
 
-@pytest.mark.parametrize("config", ["controller.yaml", "paper.yaml"])
+@pytest.mark.parametrize("config", ["controller.yaml", "paper.yaml", "paper_as_printed.yaml"])
 def test_shipped_parameter_files_load(config: str) -> None:
     ctx = rclpy.Context()
     rclpy.init(args=["--ros-args", "--params-file", str(config_path(config))], context=ctx)
@@ -462,3 +499,250 @@ def test_timer_mode_steps_at_the_joint_states_time(context) -> None:
     peer.send_joints(now - 50.0, Q0, np.zeros(3))
     assert spin_until(executor, lambda: node._joint_stamp < now - 1.0, 5.0)
     assert node._sample_time(now) == now
+
+
+@pytest.mark.timeout(60)
+def test_lockstep_first_period_at_t_0_tracks_and_publishes_its_state(context) -> None:
+    """The bridge's first period is stamped 0 and its camera_info may be taken after that
+    period's joint state and feature: the step waits for it (up to sync_wait) and tracks like
+    every other, with the state topics and the gains derived from its q."""
+    node, peer, executor = start(context, **LOCKSTEP)
+    drive = Lockstep(node, peer, executor)
+    q, qd, y = motion(0.0)
+    drive.clock(0.0)
+    peer.send_joints(0.0, q, qd)
+    peer.send_feature(0.0, y)
+    assert spin_until(executor, lambda: node._seen >= 0.0 and node._joint is not None, 5.0)
+    assert not peer.efforts  # waiting for the camera model, not stepping without it
+    peer.send_info()
+    assert spin_until(executor, lambda: len(peer.efforts) >= 1, 5.0)
+    for k in range(1, 3):
+        t = 0.01 * k
+        drive.step(t, *motion(t))
+    assert spin_until(executor, lambda: len(peer.errors) >= 3, 5.0)
+    assert [ns(e) for e in peer.errors[:3]] == [0, 10_000_000, 20_000_000]
+    assert node.counts["steps"] == 3 and node.counts["hold_steps"] == 0
+    np.testing.assert_allclose(node.controller.q_posture, q)
+    # RViz markers of each tracking step: x̂ where /vtrack/object_estimate says
+    assert spin_until(executor, lambda: len(peer.markers) >= 3 and len(peer.objects) >= 3, 5.0)
+    first = peer.markers[0].markers
+    assert all(m.header.frame_id == "base_link" for m in first)
+    o = peer.objects[0].point
+    assert any(
+        np.allclose([m.pose.position.x, m.pose.position.y, m.pose.position.z], [o.x, o.y, o.z])
+        for m in first
+    )
+
+
+@pytest.mark.timeout(60)
+def test_lockstep_joint_at_its_limit_is_reported_warn_while_tracking(context) -> None:
+    """Joint 3 within 2 limit_margin of its URDF limit (2.4 rad): /diagnostics WARN naming it
+    while the node keeps tracking; OK again once it is away."""
+    node, peer, executor = start(context, **LOCKSTEP)
+    drive = Lockstep(node, peer, executor)
+    peer.send_info()
+    assert spin_until(executor, lambda: node.camera_ready, 5.0)
+    for k, q3 in enumerate([2.39, 2.39, 2.39, 2.35, 2.34]):
+        t = 1.0 + 0.01 * k
+        q = np.array([0.05, 0.0, q3])
+        T_c = ROBOT.kinematics(q)[0] @ CAMERA.T_ec
+        y, _ = CAMERA.project(ROBOT.kinematics(q)[0], (T_c @ [0.0, 0.0, 0.45, 1.0])[:3])
+        drive.step(t, q, np.zeros(3), y)
+        if k == 2:
+
+            def warned() -> bool:
+                return any(s.level == WARN and "joint3" in s.message for s in peer.statuses())
+
+            ok = spin_until(executor, warned, 5.0)
+            assert ok, [(s.level, s.message) for s in peer.statuses()][-3:]
+    assert spin_until(executor, lambda: "[]" in peer.events()[-1], 5.0), peer.events()
+    assert node.supervisor.state.value == "tracking" and node.counts["hold_steps"] == 0
+    last = {kv.key: kv.value for kv in peer.statuses()[-1].values}
+    assert last["at_position_limit"] == ""
+
+
+@pytest.mark.timeout(60)
+def test_lockstep_state_decimation_publishes_the_state_every_nth_period(context) -> None:
+    node, peer, executor, drive = started_with_camera(context, 0.99, **LOCKSTEP, state_decimation=3)
+    for k in range(7):
+        t = 1.0 + 0.01 * k
+        drive.step(t, *motion(t))
+    outputs = (peer.errors, peer.phi, peer.markers)
+    assert spin_until(executor, lambda: all(len(o) >= 3 for o in outputs), 5.0)
+    spin_until(executor, lambda: False, 0.2)  # nothing more comes
+    assert len(peer.efforts) == 7 and node.counts["steps"] == 7  # every period commanded
+    assert [ns(e) for e in peer.errors] == [1_000_000_000, 1_030_000_000, 1_060_000_000]
+    assert len(peer.phi) == 3 and len(peer.markers) == 3
+
+
+@pytest.mark.timeout(60)
+def test_lockstep_first_step_waits_longer_for_the_first_feature(context) -> None:
+    """The vision node's first frame comes late: the first step waits up to 10 sync_wait for
+    it (here 4 sync_wait late) instead of holding; later steps wait sync_wait as before."""
+    node, peer, executor = start(context, **{**LOCKSTEP, "sync_wait": 0.05})
+    drive = Lockstep(node, peer, executor)
+    peer.send_info()
+    assert spin_until(executor, lambda: node.camera_ready, 5.0)
+    q, qd, y = motion(0.0)
+    drive.clock(0.0)
+    peer.send_joints(0.0, q, qd)
+    spin_until(executor, lambda: False, 0.2)
+    assert not peer.efforts
+    peer.send_feature(0.0, y)
+    assert spin_until(executor, lambda: len(peer.efforts) == 1, 5.0)
+    drive.step(0.01, *motion(0.01), feature=False)  # later: sync_wait, then the older feature
+    assert node.counts["steps"] == 2 and node.counts["hold_steps"] == 0
+
+
+@pytest.mark.timeout(60)
+def test_sync_a_newer_joint_state_is_answered_with_its_own_data_and_stamp(context) -> None:
+    """Realtime: the next joint state comes before the feature of the pending one. The node
+    answers the newer joint state at once, with its stamp and its q, q̇; before the fix it
+    answered the older stamp with the newer q, q̇ (a command stamped with a sample it was not
+    computed from; the bridge's actuation delay counts from that stamp). Here in the waiting
+    state (no camera yet), where each command is the hold torque g(q) − damping q̇."""
+    node, peer, executor = start(context, use_sim_time=True, sync_inputs=True, sync_wait=0.3)
+    drive = Lockstep(node, peer, executor)
+    drive.clock(1.0)
+    q_a, q_b = Q0, Q0 + np.array([0.1, -0.2, 0.3])
+    peer.send_joints(1.00, q_a, np.zeros(3))
+    assert spin_until(executor, lambda: node._pending is not None, 5.0)  # waits for its feature
+    peer.send_joints(1.01, q_b, np.zeros(3))
+    sent = time.monotonic()
+    assert spin_until(executor, lambda: len(peer.efforts) >= 1, 5.0)
+    assert time.monotonic() - sent < 1.0  # at once, not after 10 sync_wait (3 s)
+    spin_until(executor, lambda: False, 0.1)
+    first = peer.efforts[0]
+    assert ns(first) == 1_010_000_000, [ns(e) for e in peer.efforts]
+    hold_b = ROBOT.gravity_regressor(q_b) @ ROBOT.phi
+    np.testing.assert_allclose(first.effort, hold_b, atol=1e-12)
+
+
+@pytest.mark.timeout(60)
+def test_a_step_takes_every_queued_feature_first(context) -> None:
+    """Five features queued behind a joint state (a node that fell behind): the step uses the
+    newest, stamped with the joint state's time, so the image error is that feature's (no
+    extrapolation). Before the fix the executor ran the joint state's step first, on none of
+    them (in a realtime demo the first steps ran on a feature 0.1 s old)."""
+    node, peer, executor = start(context, use_sim_time=True, sync_inputs=True, sync_wait=0.0)
+    drive = Lockstep(node, peer, executor)
+    drive.clock(1.0)
+    peer.send_info()
+    assert spin_until(executor, lambda: node.camera_ready, 5.0)
+    drive.clock(1.05)
+    for k in range(5):
+        t = 1.01 + 0.01 * k
+        peer.send_feature(t, motion(t)[2])
+    q, qd, y = motion(1.05)
+    peer.send_joints(1.05, q, qd)
+    time.sleep(0.2)  # every message in the node's queues before it runs
+    assert spin_until(executor, lambda: len(peer.errors) >= 1, 5.0)
+    error = peer.errors[0]
+    assert ns(error) == 1_050_000_000
+    np.testing.assert_allclose([error.vector.x, error.vector.y], y - CAMERA.principal_point,
+                               atol=1e-9)  # fmt: skip
+
+
+@pytest.mark.timeout(60)
+def test_measured_prediction_covers_the_wait_for_the_feature(context) -> None:
+    """prediction_measured: the step that waited 40 ms (wall) for its feature predicts
+    `prediction` + that wait ahead (the command acts that much later than its sample), with
+    the core's own prediction over that horizon; max_prediction bounds it."""
+    params = dict(use_sim_time=True, sync_inputs=True, sync_wait=0.3, prediction=0.003,
+                  prediction_measured=True, max_prediction=0.05)  # fmt: skip
+    node, peer, executor, drive = started_with_camera(context, 0.99, **params)
+    core, rates = reference_core()
+    for k in range(6):
+        t = 1.0 + 0.01 * k
+        q, qd, y = motion(t)
+        drive.clock(t)
+        peer.send_joints(t, q, qd)
+        spin_until(executor, lambda: False, 0.04)  # the feature comes 40 ms later
+        peer.send_feature(t, y)
+        t_ns = round(t * 1e9)
+        answered = lambda t_ns=t_ns: any(ns(e) == t_ns for e in peer.efforts)  # noqa: E731
+        assert spin_until(executor, answered, 5.0)
+        h = node._horizons[-1] if k else 0.0  # the first step has nothing in flight
+        assert k == 0 or 0.043 <= h <= 0.05, h  # measured 0.043-0.046
+        rates.add_feature(t, y)
+        yy, yd, ydd, qdd = rates.at(t, qd, lambda y, q=q: core.image_jacobian(q, y))
+        qq, qqd = q, qd
+        if core.sent:
+            qq, qqd, yy, yd = core.predict(q, qd, yy, yd, qdd, ydd, h, 0.01)
+        tau = core.step(qq, qqd, yy, yd, 0.01, qdd=qdd, ydd=ydd).tau
+        command = next(e for e in peer.efforts if ns(e) == t_ns)
+        # atol 1e-9: the node's dt from the stamps is 0.01 to the last bits only (4e-12 seen)
+        np.testing.assert_allclose(command.effort, tau, rtol=1e-9, atol=1e-9)
+    # a runtime change keeps the fixed part of the horizon (the node once zeroed the core's
+    # prediction and rebuilt its gains from the core's: after any change, 0)
+    same = [float(v) for v in CAMERA.principal_point]
+    assert node.set_parameters([Parameter("y_d", value=same)])[0].successful
+    assert node.controller.gains.prediction == 0.003
+
+
+@pytest.mark.timeout(60)
+def test_a_lagging_clock_does_not_drop_fresh_features(context) -> None:
+    """The node's /clock 0.3 s behind the joint states and features (rclpy's best-effort
+    /clock fell up to 1.2 s behind on a loaded machine): the joint state's stamp is the
+    time, the feature of that stamp is no "feature from the future", the step tracks."""
+    node, peer, executor, _ = started_with_camera(
+        context, 1.0, use_sim_time=True, sync_inputs=True, sync_wait=0.3
+    )
+    for k in range(3):
+        t = 1.3 + 0.01 * k
+        q, qd, y = motion(t)
+        peer.send_joints(t, q, qd)
+        peer.send_feature(t, y)
+        t_ns = round(t * 1e9)
+        answered = lambda t_ns=t_ns: any(ns(e) == t_ns for e in peer.errors)  # noqa: E731
+        assert spin_until(executor, answered, 5.0), node.counts
+    assert node.counts["dropped_features"] == 0 and node.counts["steps"] == 3
+
+
+@pytest.mark.timeout(60)
+def test_timer_mode_steps_once_per_joint_state(context) -> None:
+    """Sim time, 100 Hz timer: the clock runs three periods on with one joint state. One
+    step on it, not three (each repeat integrated x̂ and φ̂ over a period on the same sample,
+    as when the timer ticked twice between two joint states in a realtime demo); the next
+    joint state is stepped on when it comes (the clock stands still meanwhile)."""
+    node, peer, executor = start(context, use_sim_time=True, rate_hz=100.0)
+    drive = Lockstep(node, peer, executor)
+    drive.clock(1.0)
+    peer.send_info()
+    assert spin_until(executor, lambda: node.camera_ready, 5.0)
+    q, qd, y = motion(1.0)
+    peer.send_feature(1.0, y)
+    peer.send_joints(1.0, q, qd)
+    assert spin_until(executor, lambda: node._joint_stamp == 1.0, 5.0)
+    for k in range(1, 4):
+        drive.clock(1.0 + 0.01 * k)
+        spin_until(executor, lambda: False, 0.05)
+    stamps = [ns(e) for e in peer.efforts]
+    assert node.counts["steps"] == 1, (node.counts, stamps)
+    # the next joint state, after the timer's tick: stepped on at once, not a period later
+    q, qd, y = motion(1.04)
+    peer.send_feature(1.04, y)
+    peer.send_joints(1.04, q, qd)
+    assert spin_until(executor, lambda: node.counts["steps"] == 2, 0.5), node.counts
+
+
+@pytest.mark.timeout(60)
+def test_an_event_before_the_first_clock_carries_the_joint_states_time(context) -> None:
+    """A restarted controller meets a running bridge: its first transition can come before its
+    first /clock, when its clock still reads 0. The event's stamp is the node's time as its
+    supervisor sees it (the joint state's), not 0: two controllers' starts in one bag had one
+    stamp, 0, and counted as one (test_faults' restart test, seen twice in CI)."""
+    node, peer, executor = start(context, **LOCKSTEP)  # no /clock sent
+    peer.send_info()
+    assert spin_until(executor, lambda: node.camera_ready, 5.0)
+    q, qd, y = motion(2.0)
+    peer.send_joints(2.0, q, qd)
+    peer.send_feature(2.0, y)
+
+    def stamped() -> list[str]:
+        values = [{kv.key: kv.value for kv in s.values} for s in peer.statuses()]
+        return [v["last_event_stamp"] for v in values if "last_event" in v]
+
+    assert spin_until(executor, lambda: bool(stamped()), 5.0)
+    assert node.get_clock().now().nanoseconds == 0  # the node's clock had not started
+    assert stamped()[0] == "2.000000000"

@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from vtrack_ros.core.baselines import KinematicIBVS, NoAdaptation, NoObserver
 from vtrack_ros.core.camera import Camera
 from vtrack_ros.core.controller import TrackingController
-from vtrack_ros.core.gains import ControllerOptions, GainError, Gains
+from vtrack_ros.core.gains import CONTROLLER_TYPES, ControllerOptions, GainError, Gains
 from vtrack_ros.core.robot import ModelError, RobotModel
 from vtrack_ros.paths import config_path
 
@@ -62,7 +63,8 @@ def test_unknown_controller_type_is_named():
 
 
 def test_wrong_length_phi0_is_named():
-    with pytest.raises(ValueError, match="phi0: expected 36 values, got 3"):
+    # 13 per joint on the 3-DOF arm: 10 inertial, armature, viscous and Coulomb friction
+    with pytest.raises(ValueError, match="phi0: expected 39 values, got 3"):
         TrackingController(robot(), Camera.paper(), Gains(), phi0=np.ones(3))
 
 
@@ -86,3 +88,18 @@ def test_torque_stays_within_limits_and_finite():
         np.zeros(3), np.array([5.0, -5.0, 5.0]), np.array([600.0, 10.0]), np.zeros(2), 0.01
     )
     assert np.all(np.abs(res.tau) <= r.effort_limit) and res.saturated
+
+
+def test_each_controller_type_is_its_own_law_class():
+    """TrackingController(..., ControllerOptions(kind)) gives the class of that law; the
+    ablations switch one part off, the paper's law runs both."""
+    TC = TrackingController
+    r = robot()
+    made = {k: TC(r, Camera.paper(), Gains(), ControllerOptions(k)) for k in CONTROLLER_TYPES}
+    assert type(made["paper"]) is TC and made["paper"].adapts and made["paper"].observes
+    assert type(made["no_adaptation"]) is NoAdaptation and not made["no_adaptation"].adapts
+    assert type(made["no_observer"]) is NoObserver and not made["no_observer"].observes
+    assert type(made["kinematic_ibvs"]) is KinematicIBVS
+    assert (
+        type(TC(r, Camera.paper(), Gains(), options=ControllerOptions("no_observer"))) is NoObserver
+    )

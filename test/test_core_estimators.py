@@ -82,3 +82,19 @@ def test_feature_rates_bound_the_acceleration_of_a_jump():
     assert np.linalg.norm(ydd) == pytest.approx(5000.0)
     with pytest.raises(ValueError, match="use one of ego_motion, polyfit"):
         FeatureRates("kalman")
+
+
+def test_ego_motion_estimate_at_a_later_time_takes_the_object_rate_there():
+    """Two frames of latency on an object accelerating in the image (camera still): the
+    estimate at the query time is y and ẏ there, not the rate of the newest sample (which
+    lagged by 20 ms of 1000 px/s²: 20 px/s of s_y, 1 px of image error at λ = 20)."""
+    est = EgoMotionRateEstimator(window=0.1, degree=2)
+    for k in range(20):
+        t = 0.01 * k
+        est.add(t, np.array([0.5 * 1000.0 * t**2, 0.0]))
+        est.estimate(t, np.zeros(2))
+    t = 0.19 + 0.02  # the newest sample is 2 frames old
+    y, yd, ydd = est.estimate(t, np.zeros(2))
+    np.testing.assert_allclose(y, [0.5 * 1000.0 * t**2, 0.0], atol=1e-6)
+    np.testing.assert_allclose(yd, [1000.0 * t, 0.0], atol=1e-6)
+    np.testing.assert_allclose(ydd, [1000.0, 0.0], atol=1e-6)

@@ -11,6 +11,7 @@ from vtrack_ros.core import jacobians as jac
 from vtrack_ros.core.camera import Camera
 from vtrack_ros.core.controller import TrackingController
 from vtrack_ros.core.gains import Gains
+from vtrack_ros.core.redundancy import JointLimits
 from vtrack_ros.core.robot import RobotModel
 from vtrack_ros.paths import config_path
 
@@ -113,14 +114,19 @@ def test_D_has_rank_2_away_from_singularities(make):
 
 @pytest.mark.parametrize("make", ROBOTS)
 def test_D_hat_s_q_equals_z_hat_s_y_for_any_x_hat(make):
-    """(36): D̂ s_q = ẑ s_y, whatever x̂ is (here: off the ray), up to the pinv damping."""
+    """(36): D̂ s_q = ẑ s_y, whatever x̂ is (here: off the ray), up to the pinv damping, with
+    the null-space posture term on (it lies in the null space of D̂) and the posture away
+    from q; the joint limits are lifted (they bound q̇_r and the image task gives way)."""
     robot, camera = make()
-    ctrl = TrackingController(robot, camera, Gains(pinv_damping=1e-9))
+    ctrl = TrackingController(robot, camera, Gains(pinv_damping=1e-9, null_gain=3.0))
+    free = np.full(robot.n, np.inf)
+    ctrl.limits = JointLimits(-free, free, free)
     rng = np.random.default_rng(6)
     for _ in range(CASES):
-        _, qd, T_e, J, x, y, yd = sample(robot, camera, rng)
+        q, qd, T_e, J, x, y, yd = sample(robot, camera, rng)
+        ctrl.set_posture(q + rng.normal(0.0, 0.5, robot.n))
         x_hat = x + rng.normal(0.0, 0.05, 3)
-        qd_r, D, z = ctrl.nominal_velocity(T_e, J, y, qd, yd, x_hat)
+        qd_r, _, D, z = ctrl.nominal_velocity(q, T_e, J, y, qd, yd, x_hat)
         s_y = yd + ctrl.lam * (y - ctrl.y_d)
         np.testing.assert_allclose(D @ (qd - qd_r), z * s_y, rtol=1e-6, atol=1e-6)
 
@@ -183,3 +189,37 @@ def test_arm_parameters_are_the_papers():
     assert phi["joint1.Izz"] == pytest.approx(0.005)
     np.testing.assert_allclose(robot.model.armature, 0.01)
     np.testing.assert_allclose(robot.friction, 0.02)
+
+
+def test_model_results_are_not_overwritten_by_the_next_call():
+    """kinematics, forward_dynamics and the regressor hand out pinocchio's results without a
+    copy (it returns new arrays): an earlier result must survive a later call, which the
+    plant's integrator stages and a control step's several kinematics rely on."""
+    robot, _ = arm3()
+    q1, q2, v = np.array([0.1, -0.4, 0.7]), np.array([-0.6, 0.3, 1.1]), np.array([0.5, -0.2, 0.1])
+    T1, J1 = robot.kinematics(q1)
+    a1 = robot.forward_dynamics(q1, v, np.zeros(3))
+    F1 = robot.regressor(q1, v, v, v)
+    kept = [x.copy() for x in (T1, J1, a1, F1)]
+    robot.kinematics(q2)
+    robot.forward_dynamics(q2, -v, np.ones(3))
+    robot.regressor(q2, -v, v, -v)
+    for before, after in zip(kept, (T1, J1, a1, F1), strict=True):
+        np.testing.assert_array_equal(before, after)
+
+
+def test_inverse_pose_is_kept_only_for_a_pose_that_cannot_change():
+    """inverse_pose hands the kept inverse out again for the read-only pose kinematics gave;
+    a writable pose may change between calls, so its inverse is computed every time."""
+    robot, _ = arm3()
+    T, _ = robot.kinematics(np.array([0.2, -0.3, 0.4]))
+    assert not T.flags.writeable
+    Ti = jac.inverse_pose(T)
+    assert jac.inverse_pose(T) is Ti and not Ti.flags.writeable
+    np.testing.assert_allclose(Ti @ T, np.eye(4), atol=1e-15)
+    W = T.copy()
+    first = jac.inverse_pose(W)
+    W[:3, 3] += [0.1, -0.2, 0.05]
+    second = jac.inverse_pose(W)
+    np.testing.assert_allclose(second @ W, np.eye(4), atol=1e-15)
+    assert np.abs(second - first).max() > 0.05

@@ -25,8 +25,12 @@ from rosbags.typesys import Stores, get_typestore
 from rosgraph_msgs.msg import Clock
 
 from vtrack_ros import topics
+from vtrack_ros.analysis.bag import Recording, Series
+from vtrack_ros.core.description import load_description
 from vtrack_ros.core.trajectories import TrajectorySpec, make_trajectory
 from vtrack_ros.demo import EXIT_INTERRUPTED
+from vtrack_ros.demo_nodes import AUTOGROUP, _child_setup, free_domain, priority_missing
+from vtrack_ros.demo_results import joint_limit_excess
 from vtrack_ros.nodes.runtime import seconds
 from vtrack_ros.paths import config_path
 
@@ -200,3 +204,86 @@ def test_ctrl_c_leaves_a_readable_bag_and_no_process(processes, tmp_path: Path) 
     assert s["interrupted"] is True
     assert s["message_counts"] == counts
     assert (out / "figure.png").is_file()
+
+
+@pytest.mark.timeout(150)
+def test_demo_on_the_panda_from_its_description(processes, tmp_path: Path) -> None:
+    """--robot panda: bridge and controller get the description (7 joints, fingers locked,
+    camera on the hand); it tracks (measured: 0.145 px RMS over 6 s) and no joint leaves
+    its limits (checked from the bag)."""
+    out = tmp_path / "run"
+    proc = demo(processes, out, "--robot", "panda", "--duration", "4")
+    assert finish(processes, proc, 120) == 0, processes.log(proc)
+    s = json.loads((out / "summary.json").read_text())
+    assert s["robot"] == "panda" and s["joint_limit_excess_rad"] == {}
+    assert not s["diverged"] and s["image_error_rms_px"] < 0.5
+    _, messages = read_back(out / "bag")
+    names = [f"panda_joint{i}" for i in range(1, 8)]
+    assert all(list(m.name) == names for m in messages[topics.JOINT_STATES])
+    q0 = load_description("panda").q0
+    np.testing.assert_allclose(messages[topics.JOINT_STATES][0].position, q0)
+
+
+def test_joint_limit_excess_from_a_recording(tmp_path: Path) -> None:
+    robot = load_description("arm3dof")  # joint2 limits [-1.6, 1.6]
+    t = np.arange(4) * 0.01
+    q = np.array([[0.0, 0.0, 0.0], [0.1, 1.7, 0.0], [0.0, 1.65, 0.0], [0.0, 0.0, 0.0]])
+    rec = Recording(tmp_path, 0.0, {"joint_position": Series(t, q, tuple(robot.joints))}, [], {})
+    assert joint_limit_excess(rec, robot) == {"joint2": pytest.approx(0.1)}
+    other = Recording(tmp_path, 0.0, {"joint_position": Series(t, q, ("a", "b", "c"))}, [], {})
+    assert joint_limit_excess(other, robot) is None  # not this robot's joints
+
+
+@pytest.mark.timeout(150)
+def test_demo_video(processes, tmp_path: Path) -> None:
+    """--video: camera.mp4 beside the figure, one frame per 1/25 sim s over the span of the
+    image errors in the bag (2 s: 51 frames; 50 when the first error is at t = 0.01 s)."""
+    import imageio.v2 as imageio
+
+    out = tmp_path / "run"
+    proc = demo(processes, out, "--duration", "2", "--video")
+    assert finish(processes, proc, 120) == 0, processes.log(proc)
+    _, messages = read_back(out / "bag")
+    t = stamps(messages[topics.IMAGE_ERROR])
+    frames = int(np.floor((t[-1] - t[0]) * 25 + 1e-9)) + 1
+    assert frames in (50, 51)
+    reader = imageio.get_reader(out / "camera.mp4")
+    assert reader.count_frames() == frames
+    assert tuple(reader.get_meta_data()["size"]) == (640, 400)
+
+
+def test_two_demos_never_share_a_domain_they_chose() -> None:
+    """free_domain locks its id: a second demo with the same start (pids 100 apart) gets the
+    next id while the first runs, and the first's id again once it is gone."""
+    first, lock = free_domain(37)
+    second, other = free_domain(37)
+    assert 100 <= first < 200 and second == 100 + (first - 99) % 100
+    lock.close()
+    again, lock = free_domain(37)
+    assert again == first
+    lock.close()
+    other.close()
+
+
+@pytest.mark.skipif(not AUTOGROUP.exists(), reason="kernel without sched_autogroup")
+def test_realtime_priority_reaches_the_session_autogroup() -> None:
+    """A node started with ``nice`` (the realtime loop's -10) runs in a session of its own;
+    with sched_autogroup only the session's autogroup nice orders it against other sessions
+    (a lockstep demo beside it), so both must carry the value (needs CAP_SYS_NICE: else the
+    child keeps 0, which is what an unprivileged user gets)."""
+    probe = "import os; print(os.nice(0), open('/proc/self/autogroup').read().split()[-1])"
+    out = subprocess.run(
+        [sys.executable, "-c", probe], start_new_session=True, preexec_fn=_child_setup(-3),
+        capture_output=True, text=True, check=True,
+    ).stdout.split()  # fmt: skip
+    if out[0] == "0":
+        pytest.skip("no permission to raise the priority (CAP_SYS_NICE)")
+    assert out == ["-3", "-3"], out
+
+
+def test_a_priority_not_granted_is_named() -> None:
+    """The demo warns when a realtime node does not run at the nice value it asked for (no
+    CAP_SYS_NICE): this process runs at its own nice, not at one 5 lower."""
+    own = os.getpriority(os.PRIO_PROCESS, 0)
+    assert priority_missing(os.getpid(), own - 5) is not None
+    assert "instead of" in priority_missing(os.getpid(), own - 5)

@@ -49,11 +49,12 @@ def system(processes, tmp_path) -> Iterator[System]:
 
 
 def events(rec: Recording) -> list[tuple[float, str]]:
-    """(time since t0, "a -> b: reason") of the controller's transitions, in order."""
+    """(time since t0, "a -> b: reason") of the controller's events, in order: from the
+    reports that repeat the last one, so an event message lost to discovery still counts."""
     seen = {
-        (d.t, d.values["event"])
+        (round(float(d.values["last_event_stamp"]) - rec.t0, 9), d.values["last_event"])
         for d in rec.diagnostics
-        if d.name == "vtrack/controller" and "event" in d.values
+        if d.name == "vtrack/controller" and "last_event" in d.values
     }
     return sorted(seen)
 
@@ -256,13 +257,23 @@ def test_controller_killed_and_restarted_converges_again(system):
     assert len(starts) == 2, found
     t_cmd, _ = sim(rec, "effort_command")
     gap = np.flatnonzero(np.diff(t_cmd) > 1.5 * PERIOD)
-    assert len(gap) == 1  # the periods without a controller (bridge: zero torque)
-    missing = round((t_cmd[gap[0] + 1] - t_cmd[gap[0]]) / PERIOD) - 1
+    # the periods without a controller (bridge: zero torque after lockstep_timeout): one
+    # outage, after which every period has its command. Inside it the restarted controller
+    # may answer a joint state the bridge had already given up on (CI: commands 1.99, 2.02,
+    # 2.04: the bridge ignored the late 2.02 and said so), never more than a few.
+    assert len(gap) >= 1
+    outage = (t_cmd[gap[0]], t_cmd[gap[-1] + 1])
+    late = gap[-1] - gap[0]  # commands inside the outage
+    # measured: 0 or 1 late commands; the outage lasts as long as the restart (0.05 and
+    # 0.27 s of sim time in two CI runs), not bounded here
+    assert late <= 3, t_cmd[gap[0] : gap[-1] + 2]
+    missing = round((outage[1] - outage[0]) / PERIOD) - 1 - late
     t_err, dy = sim(rec, "image_error")
     first_error = float(np.linalg.norm(dy[t_err >= starts[1]][0]))
     settle = reconverged(rec, starts[1])
     assert settle < 2.0
-    print(f"killed at {killed:.2f} s, {missing} periods without a command, tracking again at "
+    print(f"killed at {killed:.2f} s, {missing} periods without a command ({late} late), "
+          f"tracking again at "
           f"{starts[1]:.2f} s with |dy| {first_error:.1f} px, converged {settle:.2f} s later, "
           f"peak {peak.round(4)}")  # fmt: skip
 
@@ -282,7 +293,13 @@ def test_bridge_killed_the_controller_holds_reports_and_lives(system):
         "the controller to report the stall",
     )
     reported = time.monotonic() - killed
-    system.spin_for(1.0)  # it goes on reporting (steady-clock diagnostics), alive
+    # it goes on reporting (steady-clock diagnostics), alive, in hold. A joint state still
+    # queued when the stall was declared can resume tracking for one more stall_timeout
+    # (CI: "hold -> tracking: inputs fresh" 2 ms after the stall's hold, hold again 1 s later)
+    system.spin_until(
+        lambda: status["vtrack/controller"]["state"] == "hold", 3.0, "the controller in hold"
+    )
+    system.spin_for(1.0)
     assert system.procs["controller"].poll() is None
     assert status["vtrack/controller"]["state"] == "hold"
     rec = system.finish()

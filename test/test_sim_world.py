@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import replace
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
-from sim_bridge.render import DiscRenderer, gl_projection, sphere_coverage
+from sim_bridge.render import DiscRenderer, encode, gl_projection, sphere_coverage
 from sim_bridge.world import ImageOptions, World, WorldConfig
 from vtrack_ros.core.camera import Camera
-from vtrack_ros.core.robot import RobotModel
+from vtrack_ros.core.description import load_description
+from vtrack_ros.core.robot import ModelError, RobotModel
 from vtrack_ros.core.trajectories import TrajectorySpec, make_trajectory
 
 pytestmark = pytest.mark.filterwarnings("ignore:link link1. URDF inertia")
@@ -266,3 +269,123 @@ def test_bad_configuration_is_refused():
         World(WorldConfig(renderer="opengl"))
     with pytest.raises(ValueError, match="joint angles"):
         World(WorldConfig(q0=(0.0, 0.0)))
+
+
+# --- any robot description (issue 11) -------------------------------------------------------
+def description_world(robot: str, **changes) -> World:
+    """The world of a shipped robot, some of its config fields changed."""
+    return World(replace(WorldConfig.of(load_description(robot)), **changes))
+
+
+@pytest.fixture(scope="module", params=["ur5", "panda"])
+def robot_world(request):
+    with description_world(request.param) as world:
+        yield request.param, world
+
+
+def test_shipped_robots_load_with_their_joints_and_camera_mount(robot_world):
+    """The camera pose is the controller's: RobotModel(URDF, camera_link, joints) T_e · hand_eye."""
+    robot, world = robot_world
+    d = load_description(robot)
+    assert world.joint_names == list(d.joints)
+    controller_model = RobotModel.from_urdf(str(d.urdf_path), d.camera_link, list(d.joints))
+    T_e, _ = controller_model.kinematics(d.q0)
+    np.testing.assert_allclose(world.camera_pose(), T_e @ d.hand_eye, atol=1e-12)
+    np.testing.assert_allclose(world.state()[0], d.q0)
+    # the description's target centre is on the optical axis, 0.45 m ahead
+    y, depth = world.camera.project(world.camera_pose(), d.target_center)
+    np.testing.assert_allclose(y, world.camera.principal_point, atol=1e-9)
+    assert depth == pytest.approx(0.45, abs=1e-9)
+
+
+def test_gravity_compensation_holds_the_shipped_robots_still(robot_world):
+    """Bullet's dynamics (with locked fingers on the Panda, massless tool0/world links) agree
+    with pinocchio's gravity: measured drift 6e-15 (ur5) / 3e-13 rad (panda) over 2 s
+    (rounding only; 0.5 s here)."""
+    robot, world = robot_world
+    d = load_description(robot)
+    model = d.robot_model()
+    q0, _, _ = world.state()
+    for _ in range(50):
+        q, _, _ = world.state()
+        world.step(model.gravity(q), 0.01)
+    q, _, _ = world.state()
+    assert np.abs(q - q0).max() < 1e-9
+
+
+def test_locked_joints_at_given_initial_positions():
+    """Panda with joint 7 locked at 0.5 and the fingers at 0.02 (initial positions of every
+    movable joint, URDF order): 6 joints move, the camera pose is the full model's."""
+    d = load_description("panda")
+    q_all = (*d.q0[:6], 0.5, 0.02, 0.02)
+    joints = d.joints[:6]
+    with description_world("panda", joints=joints, q0=q_all) as world:
+        assert world.joint_names == list(joints)
+        full = pin.buildModelFromUrdf(str(d.urdf_path))
+        data = full.createData()
+        pin.framesForwardKinematics(full, data, np.array(q_all))
+        T_e = data.oMf[full.getFrameId("panda_hand")].homogeneous
+        np.testing.assert_allclose(world.camera_pose(), T_e @ d.hand_eye, atol=1e-12)
+        world.step(np.zeros(6), 0.05)
+        assert world.state()[0].shape == (6,)
+
+
+def test_joint_order_is_the_given_one():
+    """joints in another order than the URDF's: state and torques follow that order."""
+    with World(WorldConfig(joints=("joint3", "joint1", "joint2"), q0=(0.2, 0.05, 0.1))) as world:
+        q, _, _ = world.state()
+        np.testing.assert_allclose(q, [0.2, 0.05, 0.1])
+        tau = world.step(np.array([5.0, 0.0, 0.0]), 0.01)  # joint3 limit 1 N m
+        np.testing.assert_allclose(tau, [1.0, 0.0, 0.0])
+
+
+def test_a_missing_or_broken_mesh_gives_one_warning_and_still_loads(tmp_path):
+    d = load_description("ur5")
+    (tmp_path / "broken.stl").write_text("not a mesh")
+    xml = d.urdf_xml.replace("ur5/visual/forearm.dae", "ur5/visual/gone.dae").replace(
+        "package://example-robot-data/robots/ur_description/meshes/ur5/collision/wrist1.stl",
+        "broken.stl",
+    )
+    (tmp_path / "ur5.urdf").write_text(xml)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        world = description_world("ur5", urdf=str(tmp_path / "ur5.urdf"))
+    with world:
+        messages = [str(w.message) for w in caught if "mesh" in str(w.message)]
+        assert len(messages) == 1
+        assert "ur5/visual/gone.dae" in messages[0] and "broken.stl" in messages[0]
+        assert world.joint_names == list(d.joints)
+        world.step(np.zeros(6), 0.01)
+
+
+def test_urdf_given_as_package_uri_and_bad_robots_refused():
+    uri = "package://example-robot-data/robots/ur_description/urdf/ur5_robot.urdf"
+    with description_world("ur5", urdf=uri) as world:
+        assert world.base_frame == "world"
+    with pytest.raises(ModelError, match="not found"):
+        description_world("ur5", urdf="package://no_pkg/robot.urdf")
+    with pytest.raises(ModelError, match="'elbow' is not a movable joint"):
+        description_world("ur5", joints=("elbow",), q0=(0.0,))
+    with pytest.raises(ValueError, match="q0 needs 6 joint angles"):
+        description_world("ur5", q0=(0.0, 0.0))
+
+
+def test_bayer_encoding_keeps_one_colour_per_pixel():
+    """RGGB mosaic: R at even rows/columns, B at odd/odd, G elsewhere; cv2 demosaics it back."""
+    import cv2
+
+    with World() as world:
+        image = world.render()
+    data, step = encode(image, "bayer_rggb8")
+    mosaic = np.frombuffer(data, dtype=np.uint8).reshape(image.shape[:2])
+    assert step == image.shape[1] and len(data) == image.size // 3
+    assert np.array_equal(mosaic[0::2, 0::2], image[0::2, 0::2, 0])
+    assert np.array_equal(mosaic[0::2, 1::2], image[0::2, 1::2, 1])
+    assert np.array_equal(mosaic[1::2, 0::2], image[1::2, 0::2, 1])
+    assert np.array_equal(mosaic[1::2, 1::2], image[1::2, 1::2, 2])
+    # OpenCV's name for ROS's rggb8 is BayerBG (it names the 2x2 block from its second row)
+    back = cv2.cvtColor(mosaic, cv2.COLOR_BayerBG2RGB)
+    # measured: 1.45 grey levels mean error (the other three Bayer orders: 17-21)
+    assert np.abs(back.astype(int) - image.astype(int)).mean() < 3
+    data, step = encode(image, "rgb8")
+    assert data == image.tobytes() and step == 3 * image.shape[1]

@@ -116,7 +116,9 @@ def test_feature_problem() -> None:
 
 def _result(**changes) -> StepResult:
     two, three = np.zeros(2), np.zeros(3)
-    base = StepResult(three, two, two, three, three, 0.45, three, two, np.ones(36), False)
+    base = StepResult(
+        three, two, two, three, three, 0.45, three, two, np.ones(36), False, np.zeros(3, bool)
+    )
     return replace(base, **changes)
 
 

@@ -10,7 +10,7 @@ import pytest
 
 from vtrack_ros.vision import blobs, synthetic
 from vtrack_ros.vision.detector import Detection, Detector, DetectorConfig, Window
-from vtrack_ros.vision.image import ImageError, from_buffer, to_grey, to_rgb
+from vtrack_ros.vision.image import ImageError, bayer, from_buffer, mosaic_origin, to_grey, to_rgb
 from vtrack_ros.vision.tracking import Predictor
 
 H, W = 400, 640  # the camera's default resolution
@@ -196,7 +196,7 @@ def test_from_buffer_with_padded_rows() -> None:
     "encoding, height, width, step, size, words",
     [
         ("yuv422", 4, 4, 8, 32, "unsupported encoding"),
-        ("bayer_rggb8", 4, 4, 4, 16, "unsupported encoding"),
+        ("bayer_rggb16", 4, 4, 8, 32, "unsupported encoding"),
         ("rgb8", 4, 4, 12, 47, "step x height"),
         ("rgb8", 4, 4, 12, 0, "step x height"),
         ("rgb8", 4, 4, 11, 44, "does not fit"),
@@ -297,3 +297,39 @@ def test_degenerate_images_do_not_raise() -> None:
     assert COLOUR.detect(red, "rgba8") is not None
     for shape in ((1, 1), (2, 3), (1, 40)):
         assert bright.detect(np.zeros(shape, np.uint8), "mono8", Window(0.0, 0.0, 5.0)) is None
+
+
+@pytest.mark.parametrize("encoding", ["bayer_rggb8", "bayer_bggr8", "bayer_gbrg8", "bayer_grbg8"])
+def test_bayer_mosaic_gives_the_rgb8_feature(encoding: str) -> None:
+    """A mosaic (a third of rgb8's bytes) finds the target as rgb8 does, a little less exact.
+
+    Measured (8 frames per diameter 6-60 px, noise 0 and 5, rggb and grbg): RMS error
+    rgb8 <= 0.03 px, mosaic <= 0.12 px; mosaic - rgb8 at most 0.20 px. Every second frame
+    uses a window at odd coordinates, which the detector moves to the mosaic's even grid.
+    """
+    rng = np.random.default_rng(11)
+    errors, gaps = [], []
+    for k, diameter in enumerate((6, 12, 20, 40, 6, 12, 20, 40)):
+        u, v = rng.uniform(diameter, W - diameter), rng.uniform(diameter, H - diameter)
+        rgb = synthetic.red_frame(H, W, u, v, diameter / 2, 5.0 * (k % 2), k)
+        window = Window(u + 0.7, v - 0.4, 24.0 + diameter) if k % 2 else None
+        reference = COLOUR.detect(rgb, "rgb8")
+        found = COLOUR.detect(bayer(rgb, encoding), encoding, window)
+        assert found is not None and reference is not None
+        assert found.windowed == (window is not None)
+        errors.append((found.u - u, found.v - v))
+        gaps.append(math.hypot(found.u - reference.u, found.v - reference.v))
+    assert rms(errors) <= 0.25
+    assert max(gaps) <= 0.4
+
+
+def test_bayer_demosaics_each_colour_order() -> None:
+    rgb = np.zeros((6, 8, 3), np.uint8)
+    rgb[...] = (200, 50, 10)
+    for encoding in ("bayer_rggb8", "bayer_bggr8", "bayer_gbrg8", "bayer_grbg8"):
+        mosaic = bayer(rgb, encoding)
+        assert mosaic.shape == (6, 8)
+        assert to_rgb(mosaic, encoding)[2:4, 2:6].tolist() == rgb[2:4, 2:6].tolist()
+        assert to_rgb(mosaic[1:, 1:], encoding)[2, 2].tolist() != [200, 50, 10]  # odd crop
+        assert mosaic_origin(encoding, 5, 3) == (4, 2)
+    assert mosaic_origin("rgb8", 5, 3) == (5, 3)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 import rclpy
@@ -12,12 +13,13 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from ros_probe import spin_until
-from sensor_msgs.msg import Image
+from sensor_msgs.msg import CameraInfo, Image
 
 from vtrack_ros import topics
 from vtrack_ros.nodes.vision_node import VisionNode
 from vtrack_ros.paths import config_path
 from vtrack_ros.vision import synthetic
+from vtrack_ros.vision.image import bayer
 
 pytestmark = pytest.mark.ros
 H, W = 400, 640
@@ -98,6 +100,9 @@ def test_features_carry_the_image_stamps_and_bad_images_are_dropped(context) -> 
                 img = synthetic.finish(
                     synthetic.draw_disc(background, u, v, 9.0, synthetic.RED), 5.0, rng
                 )
+                if k == 13:  # a Bayer mosaic (a third of the bytes) finds it as well
+                    frames.append((image_msg(bayer(img), "bayer_rggb8", t), (u, v)))
+                    continue
                 frames.append((image_msg(img, "rgb8" if k % 2 else "bgr8", t), (u, v)))
                 if k % 2 == 0:
                     frames[-1][0].data = img[..., ::-1].tobytes()
@@ -112,7 +117,8 @@ def test_features_carry_the_image_stamps_and_bad_images_are_dropped(context) -> 
         assert [stamp_ns(f) for f in peer.features] == [s for s, _ in expected]
         for feature, (_, (u, v)) in zip(peer.features, expected, strict=True):
             assert feature.header.frame_id == "camera_optical_frame"
-            assert abs(feature.point.x - u) < 0.1 and abs(feature.point.y - v) < 0.1
+            tol = 0.3 if feature is peer.features[-1] else 0.1  # mosaic: measured <= 0.12 px RMS
+            assert abs(feature.point.x - u) < tol and abs(feature.point.y - v) < tol
 
         # diagnostics: the counts, and the lost and found events
         assert spin_until(
@@ -132,6 +138,49 @@ def test_features_carry_the_image_stamps_and_bad_images_are_dropped(context) -> 
         # the debug image: bgr8 with the image's header
         assert peer.debug and peer.debug[-1].encoding == "bgr8"
         assert stamp_ns(peer.debug[-1]) in {stamp_ns(m) for m, _ in frames}
+    finally:
+        executor.shutdown()
+        vision.destroy_node()
+        peer.node.destroy_node()
+
+
+@pytest.mark.timeout(60)
+def test_camera_info_is_taken_at_each_image_and_used_to_undistort(context) -> None:
+    """camera_info is not run by the executor (issue 15): the node takes the latest at each
+    image; a new one (here: distortion added) is used from the next image on."""
+    overrides = [
+        Parameter("undistort", value=True),
+        Parameter("image_reliability", value="reliable"),
+    ]
+    vision = VisionNode(context=context, parameter_overrides=overrides)
+    peer = Peer(context)
+    info_pub = peer.node.create_publisher(CameraInfo, topics.CAMERA_INFO, RELIABLE)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(vision)
+    executor.add_node(peer.node)
+    k = [2182.0, 0.0, 340.0, 0.0, 2186.0, 199.0, 0.0, 0.0, 1.0]
+    d = [-0.4, 0.2, 0.0, 0.0, 0.0]
+    try:
+        assert spin_until(
+            executor,
+            lambda: peer.pub.get_subscription_count() > 0 and info_pub.get_subscription_count() > 0
+            and vision.count_subscribers(topics.FEATURE) > 0,
+            10.0,
+        )  # fmt: skip
+        frame = synthetic.red_frame(H, W, 520.3, 330.7, 8.0, 0.0, seed=5)
+        for n, distortion in enumerate(([0.0] * 5, d)):
+            info = CameraInfo(width=W, height=H, k=k, d=distortion, distortion_model="plumb_bob")
+            info.p = [k[0], 0.0, k[2], 0.0, 0.0, k[4], k[5], 0.0, 0.0, 0.0, 1.0, 0.0]
+            info_pub.publish(info)
+            spin_until(executor, lambda: False, 0.2)  # the info is queued, no callback runs
+            peer.pub.publish(image_msg(frame, "rgb8", 1_000_000_000 + n))
+            assert spin_until(executor, lambda n=n: len(peer.features) > n, 5.0)
+        plain, undistorted = (np.array([f.point.x, f.point.y]) for f in peer.features)
+        assert np.abs(plain - (520.3, 330.7)).max() < 0.1  # no distortion: as detected
+        K = np.array(k).reshape(3, 3)
+        expected = cv2.undistortPoints(plain.reshape(1, 1, 2), K, np.array(d), P=K).ravel()
+        assert np.linalg.norm(expected - plain) > 0.5  # the distortion moves it measurably
+        assert np.abs(undistorted - expected).max() < 1e-6
     finally:
         executor.shutdown()
         vision.destroy_node()

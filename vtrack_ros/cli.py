@@ -16,6 +16,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("vtrack_ros.demo", "bridge + vision + controller + recorder over ROS 2"),
     "plot": ("vtrack_ros.analysis.plot", "figure in the manner of the paper's Fig. 3 from a bag"),
     "report": ("vtrack_ros.analysis.report", "metrics of a recorded bag"),
+    "video": ("vtrack_ros.analysis.video", "the camera's view of a bag as MP4 or GIF"),
     "params": ("vtrack_ros.nodes.describe", "a node's parameters: defaults, ranges, descriptions"),
 }
 

@@ -3,6 +3,15 @@
 The plant integrates the URDF's true dynamics at 1 kHz; the controller runs every control
 period with zero-order hold, seeing an ideal pinhole measurement of the target with optional
 noise, quantisation and latency; ẏ, ÿ come from the same rate estimator the ROS node uses.
+The robot (URDF, controlled joints, camera mount, start pose, where the target moves) is a
+robot description (``--robot NAME|FILE.yaml``, :mod:`vtrack_ros.core.description`).
+
+The plant need not be the controller's model (issue 13, :mod:`vtrack_ros.core.perturb`,
+:mod:`vtrack_ros.core.plant`): its own URDF, seeded per-parameter errors, Coulomb friction and
+stiction, an encoder of finite resolution with the velocity differentiated from it, torque
+noise. Timing (issue 12): each command reaches the plant ``actuation_delay`` + a random
+``timer_jitter`` after the sample it was computed from, at physics-step resolution, the
+previous command acting until then.
 """
 
 from __future__ import annotations
@@ -19,14 +28,17 @@ import yaml
 from vtrack_ros.analysis.metrics import summarize
 from vtrack_ros.core.camera import Camera
 from vtrack_ros.core.controller import TrackingController, initial_x_hat
+from vtrack_ros.core.description import load_description
 from vtrack_ros.core.estimators import FeatureRates
 from vtrack_ros.core.gains import CONTROLLER_TYPES, ControllerOptions, Gains
-from vtrack_ros.core.plant import Plant, add_payload
+from vtrack_ros.core.perturb import perturb_parameters
+from vtrack_ros.core.plant import Actuator, JointSensor, Plant, add_payload
 from vtrack_ros.core.robot import RobotModel
 from vtrack_ros.core.trajectories import TrajectorySpec, make_trajectory
 from vtrack_ros.paths import config_path
 
 DIVERGED_PX = 2000.0  # |Δy| beyond this (or a target behind the camera) ends a run as diverged
+X_HAT_CONVERGED_M = 0.005  # |x̂ − x| below this counts as converged (summary)
 
 
 @dataclass(frozen=True)
@@ -36,8 +48,10 @@ class SimSettings:
     duration: float = 20.0
     control_period: float = 0.01
     physics_period: float = 0.001
-    q0: tuple[float, ...] = (0.05, 0.0, 0.0)
-    trajectory: TrajectorySpec = field(default_factory=TrajectorySpec)
+    robot: str = "arm3dof"  # a robot description: name under config/robots/ or a YAML file
+    q0: tuple[float, ...] | None = None  # start pose; None: the description's
+    trajectory: TrajectorySpec = field(default_factory=TrajectorySpec)  # centre and plane:
+    # the description's target_center and target_plane replace the spec's
     controller_type: str = "paper"
     param_scale: float = 1.0  # every dynamic parameter of the controller's model × this
     depth_scale: float | None = None  # initial x̂ on the first ray at this × the true depth
@@ -51,8 +65,22 @@ class SimSettings:
     max_image_accel: float = 5000.0
     seed: int = 0
     settle: float = 10.0
-    urdf: str = ""  # default: config/arm3dof.urdf
-    frame: str = "camera_optical_frame"
+    # the plant that is not the model (issue 13)
+    plant_urdf: str = ""  # the plant's own URDF (same joints); default: the controller's
+    param_error: float = 0.0  # each plant parameter × (1 ± up to this), seeded (core/perturb)
+    coulomb: float = 0.0  # [N m] dry friction of every plant joint while it slides
+    stiction: float = 0.0  # [N m] break-away torque of a stuck joint (at least coulomb)
+    encoder_bits: int = 0  # counts per revolution 2^bits of the measured q; 0 = exact
+    velocity_source: str = "exact"  # or "differentiated" from the (quantised) positions
+    velocity_filter_hz: float = 0.0  # first-order low-pass of a differentiated q̇; 0 = none
+    torque_noise: float = 0.0  # [N m] σ of the torque error per joint, drawn each period
+    x_hat_offset: float = 0.0  # [m] x̂(0) moved this far perpendicular to the first ray
+    # timing (issue 12)
+    actuation_delay: float = 0.0  # [s] from the sample to its command acting on the plant
+    timer_jitter: float = 0.0  # [s] each tick's extra delay, uniform in [0, this]
+    # [s] the controller's prediction; None: the gains', or, when they give none, the delay
+    # this run models (see known_delay_prediction)
+    prediction: float | None = None
 
 
 @dataclass
@@ -64,8 +92,11 @@ class SimResult:
     x_hat: np.ndarray  # (N, 3) [m]
     x_true: np.ndarray  # (N, 3) [m]
     phi_hat: np.ndarray  # (N, n_phi)
-    tau: np.ndarray  # (N, n) [N m]
-    q: np.ndarray  # (N, n) [rad]
+    tau: np.ndarray  # (N, n) [N m] commands
+    q: np.ndarray  # (N, n) [rad] the plant's
+    q_meas: np.ndarray  # (N, n) [rad] as the controller saw it (encoder)
+    qd_meas: np.ndarray  # (N, n) [rad/s] as the controller saw it
+    tau_plant: np.ndarray  # (K, n) [N m] torque acting at each physics step from t = 0
     summary: dict[str, Any]
 
     def save(self, out: Path) -> None:
@@ -80,34 +111,113 @@ def _measure(camera: Camera, robot: RobotModel, q: np.ndarray, x: np.ndarray):
     return camera.project(T_e, x)
 
 
+def _plant_model(s: SimSettings, model: RobotModel, frame: str) -> RobotModel:
+    """The plant's RobotModel: its URDF (or the controller's), payload, parameter errors."""
+    plant = model
+    if s.plant_urdf:
+        plant = RobotModel.from_urdf(s.plant_urdf, frame, joints=model.joint_names)
+        if plant.joint_names != model.joint_names:
+            raise ValueError(
+                f"plant URDF joints {plant.joint_names} are not the controller's "
+                f"{model.joint_names}"
+            )
+    if s.payload_kg > 0:
+        plant = add_payload(plant, s.payload_kg)
+    if s.param_error > 0:
+        plant = perturb_parameters(plant, s.param_error, s.seed)
+    return plant
+
+
+def off_ray(camera: Camera, T_e: np.ndarray, x0: np.ndarray, offset: float) -> np.ndarray:
+    """x̂(0) (3,) moved ``offset`` [m] from ``x0`` (on a ray of the camera at pose T_e (4, 4))
+    perpendicular to that ray, along the camera's x axis made orthogonal to it."""
+    R = T_e[:3, :3] @ camera.T_ec[:3, :3]
+    ray = x0 - (T_e @ camera.T_ec)[:3, 3]
+    ray = ray / np.linalg.norm(ray)
+    side = R[:, 0] - ray * (R[:, 0] @ ray)
+    return x0 + offset * side / np.linalg.norm(side)
+
+
+def x_hat_summary(
+    t: np.ndarray, err: np.ndarray, initial: float | None, settle: float
+) -> dict[str, Any]:
+    """|x̂ − x| figures (err (N,) [m] at times t (N,)): at the start (before any update), at the
+    end, RMS over t ≥ ``settle``, and the time after which it stays below X_HAT_CONVERGED_M
+    (None if it does not end below)."""
+    late = err[t >= settle] if len(err) else err
+    rms = float(np.sqrt(np.mean(late**2))) if len(late) else None
+    if len(err) == 0:
+        return {"x_hat_error_initial_m": initial, "x_hat_error_final_m": None,
+                "x_hat_error_rms_m": rms, "x_hat_converged_s": None}  # fmt: skip
+    above = np.nonzero(err >= X_HAT_CONVERGED_M)[0]
+    if len(above) == 0:
+        converged = float(t[0])
+    elif above[-1] == len(err) - 1:
+        converged = None
+    else:
+        converged = float(t[above[-1] + 1])
+    return {"x_hat_error_initial_m": initial, "x_hat_error_final_m": float(err[-1]),
+            "x_hat_error_rms_m": rms, "x_hat_converged_s": converged}  # fmt: skip
+
+
+def known_delay_prediction(gains: Gains, s: SimSettings) -> Gains:
+    """The gains with the prediction this run's controller is given (issue 12).
+
+    ``s.prediction`` when set; else the gains' own when > 0; else, for a run that models an
+    actuation delay, that delay plus half the timer jitter (its mean): the delay is known to
+    whoever configures the system, as a driver's is (``vtrack demo --realtime`` does the same).
+    A prediction with no delay to compensate costs accuracy (steps chatter at the torque limit).
+    """
+    if s.prediction is not None:
+        return gains.with_values(prediction=s.prediction)
+    if gains.prediction > 0 or (s.actuation_delay == 0 and s.timer_jitter == 0):
+        return gains
+    return gains.with_values(prediction=s.actuation_delay + 0.5 * s.timer_jitter)
+
+
 def run(settings: SimSettings, gains: Gains, camera: Camera | None = None) -> SimResult:
     """Simulate one closed-loop run; deterministic for given settings (the noise is seeded)."""
     s = settings
-    urdf = s.urdf or str(config_path("arm3dof.urdf"))
-    truth = RobotModel.from_urdf(urdf, s.frame)
-    plant_model = add_payload(truth, s.payload_kg) if s.payload_kg > 0 else truth
-    camera = camera or Camera.paper()
+    gains = known_delay_prediction(gains, s)
+    robot = load_description(s.robot, gains.nominal_depth)
+    model = robot.robot_model()  # the controller's
+    plant_model = _plant_model(s, model, robot.camera_link)
+    camera = camera or robot.camera()
     controller = TrackingController(
-        truth,
+        model,
         camera,
         gains,
-        ControllerOptions(s.controller_type, torque_limit=truth.effort_limit),
-        phi0=truth.phi * s.param_scale,
+        ControllerOptions(s.controller_type, torque_limit=model.effort_limit),
+        phi0=model.phi * s.param_scale,
     )
-    plant = Plant(plant_model, np.array(s.q0, dtype=float), s.physics_period)
-    target = make_trajectory(s.trajectory)
-    rng = np.random.default_rng(s.seed)
+    q0 = robot.q0 if s.q0 is None else np.array(s.q0, dtype=float)
+    if q0.shape != (model.n,):
+        raise ValueError(f"q0 needs {model.n} joint angles {list(robot.joints)}, got {len(q0)}")
+    plant = Plant(plant_model, q0, s.physics_period, s.coulomb, s.stiction)
+    sensor = JointSensor(s.control_period, s.encoder_bits, s.velocity_source, s.velocity_filter_hz)
+    if s.actuation_delay < 0 or s.timer_jitter < 0 or s.torque_noise < 0:
+        raise ValueError("actuation delay, timer jitter and torque noise must be ≥ 0")
+    actuator = Actuator(model.n)
+    target = make_trajectory(robot.place(s.trajectory))
+    rng = np.random.default_rng(s.seed)  # image noise
+    rng_timer = np.random.default_rng([s.seed, 12])  # jitter (its own stream: the image
+    rng_torque = np.random.default_rng([s.seed, 13])  # noise stays as without it)
     rates = FeatureRates(s.rate_estimator, s.rate_window, s.rate_degree, s.max_image_accel)
     dt = s.control_period
+    r = round(dt / s.physics_period)  # physics steps per control period
     steps = round(s.duration / dt)
-    log: dict[str, list] = {k: [] for k in ("t", "dy", "x_hat", "x_true", "phi_hat", "tau", "q")}
+    keys = ("t", "dy", "x_hat", "x_true", "phi_hat", "tau", "q", "q_meas", "qd_meas")
+    log: dict[str, list] = {k: [] for k in keys}
     pending: list[tuple[float, np.ndarray]] = []  # measurements in flight (latency)
+    x_hat_err: list[float] = []  # |x̂ − x| with x̂ after the step, x at t + dt (what it is for)
+    x_hat0_err = None
     diverged = False
+    simulated = 0  # physics steps done
     for k in range(steps + 1):
         t = k * dt
         x = target.position(t)
-        y_true, z_true = _measure(camera, truth, plant.q, x)
-        if z_true <= 0 or not np.all(np.isfinite(y_true)):
+        y_true, z_true = _measure(camera, plant_model, plant.q, x)
+        if z_true <= 0 or not np.isfinite(y_true).all():
             diverged = True
             break
         y_meas = y_true + (rng.normal(0.0, s.noise_px, 2) if s.noise_px > 0 else 0.0)
@@ -116,29 +226,49 @@ def run(settings: SimSettings, gains: Gains, camera: Camera | None = None) -> Si
         pending.append((t, y_meas))
         if len(pending) > s.latency_steps:
             rates.add_feature(*pending.pop(0))
+        q, qd = sensor.read(plant.q, plant.qd)
         if rates.latest is None:
-            plant.advance(controller.hold(plant.q, plant.qd, 0.0), dt)
-            continue
-        if controller.x_hat is None and s.depth_scale is not None:
-            T_e, _ = truth.kinematics(plant.q)
-            controller.reset(initial_x_hat(camera, T_e, rates.latest[1], s.depth_scale * z_true))
-        y, yd, ydd, qdd = rates.at(
-            t, plant.qd, lambda y, q=plant.q: controller.image_jacobian(q, y)
-        )
-        result = controller.step(plant.q, plant.qd, y, yd, dt, qdd=qdd, ydd=ydd)
-        for key, value in (
-            ("t", t), ("dy", y_true - controller.y_d), ("x_hat", result.x_hat), ("x_true", x),
-            ("phi_hat", result.phi_hat), ("tau", result.tau), ("q", plant.q.copy()),
-        ):  # fmt: skip
-            log[key].append(value)
-        if np.linalg.norm(log["dy"][-1]) > DIVERGED_PX:
-            diverged = True
-            break
-        plant.advance(result.tau, dt)
+            tau = controller.hold(q, qd, 0.0)
+        else:
+            if controller.x_hat is None and (s.depth_scale is not None or s.x_hat_offset):
+                T_e, _ = model.kinematics(q)
+                depth = gains.nominal_depth if s.depth_scale is None else s.depth_scale * z_true
+                x0 = initial_x_hat(camera, T_e, rates.latest[1], depth)
+                controller.reset(off_ray(camera, T_e, x0, s.x_hat_offset))
+            y, yd, ydd, qdd = rates.at(t, qd, lambda y, q=q: controller.image_jacobian(q, y))
+            if x_hat0_err is None:
+                controller.image_jacobian(q, y)  # x̂(0) on the ray if not set yet, as step would
+                x_hat0_err = float(np.linalg.norm(controller.x_hat - x))
+            result = controller.step(q, qd, y, yd, dt, qdd=qdd, ydd=ydd)
+            tau = result.tau
+            dy = y_true - controller.y_d
+            for key, value in (
+                ("t", t), ("dy", dy), ("x_hat", result.x_hat),
+                ("x_true", x), ("phi_hat", result.phi_hat), ("tau", tau),
+                ("q", plant.q.copy()), ("q_meas", q), ("qd_meas", qd),
+            ):  # fmt: skip
+                log[key].append(value)
+            e = result.x_hat - target.position(t + dt)
+            x_hat_err.append(float(np.sqrt(e @ e)))  # |e|, as np.linalg.norm computes it
+            if dy @ dy > DIVERGED_PX**2:
+                diverged = True
+                break
+        if s.torque_noise > 0:
+            tau = tau + rng_torque.normal(0.0, s.torque_noise, model.n)
+        jitter = rng_timer.uniform(0.0, s.timer_jitter) if s.timer_jitter > 0 else 0.0
+        delay = s.actuation_delay + jitter
+        actuator.send(k * r + round(delay / s.physics_period), tau)
+        actuator.drive(plant, k * r, (k + 1) * r)
+        simulated = (k + 1) * r
     arrays = {k: np.array(v) for k, v in log.items()}
+    arrays["tau_plant"] = _applied(actuator.applied, simulated, model.n)
     summary = summarize(arrays["t"], arrays["dy"], arrays["tau"], settle=s.settle)
     summary["diverged"] = bool(diverged or summary["diverged"])
+    summary.update(x_hat_summary(arrays["t"], np.array(x_hat_err), x_hat0_err, s.settle))
     summary.update(
+        robot=robot.name,
+        prediction_s=gains.prediction,
+        joint_limit_excess_rad=robot.limit_excess(arrays["q"]) if len(arrays["q"]) else {},
         controller=s.controller_type,
         trajectory=s.trajectory.kind,
         param_scale=s.param_scale,
@@ -148,8 +278,27 @@ def run(settings: SimSettings, gains: Gains, camera: Camera | None = None) -> Si
         payload_kg=s.payload_kg,
         duration_s=s.duration,
         seed=s.seed,
+        plant_urdf=s.plant_urdf or None,
+        param_error=s.param_error,
+        coulomb_nm=s.coulomb,
+        stiction_nm=s.stiction,
+        encoder_bits=s.encoder_bits,
+        velocity_source=s.velocity_source,
+        velocity_filter_hz=s.velocity_filter_hz,
+        torque_noise_nm=s.torque_noise,
+        x_hat_offset_m=s.x_hat_offset,
+        actuation_delay_s=s.actuation_delay,
+        timer_jitter_s=s.timer_jitter,
     )
     return SimResult(summary=summary, **arrays)
+
+
+def _applied(changes: list[tuple[int, np.ndarray]], steps: int, n: int) -> np.ndarray:
+    """(steps, n) torque at each physics step from the actuator's (step, τ) changes."""
+    out = np.zeros((steps, n))
+    for (k, tau), (k_next, _) in zip(changes, [*changes[1:], (steps, None)], strict=True):
+        out[k:k_next] = tau
+    return out
 
 
 def load_config(path: str | Path | None) -> tuple[Gains, dict[str, Any]]:
@@ -164,7 +313,7 @@ def load_config(path: str | Path | None) -> tuple[Gains, dict[str, Any]]:
             flat.update(block.get("ros__parameters", block))
     flat.update(data)
     gain_names = {f.name for f in fields(Gains)}
-    sim_names = {f.name for f in fields(SimSettings)}
+    sim_names = {f.name for f in fields(SimSettings)} - gain_names  # prediction: a gain
     gains = Gains().with_values(**{k: v for k, v in flat.items() if k in gain_names})
     sim = {k: v for k, v in flat.items() if k in sim_names}
     ignored = set(flat) - gain_names - sim_names - NODE_ONLY_PARAMETERS
@@ -183,8 +332,25 @@ NODE_ONLY_PARAMETERS = {
 }  # fmt: skip
 
 
+def one_line(s: dict[str, Any], settle: float) -> str:
+    """The summary as printed: errors (— where the run ended before ``settle``), flags."""
+
+    def px(key: str) -> str:
+        return "—" if s[key] is None else f"{s[key]:.3f}"
+
+    excess = s["joint_limit_excess_rad"]
+    return (
+        f"{s['controller']} on {s['trajectory']} ({s['robot']}): RMS {px('image_error_rms_px')} "
+        f"px, max {px('image_error_max_px')} px (t ≥ {settle:g} s), settle {s['settle_time_s']}, "
+        f"torque peak {s['torque_peak_nm']:.3f} N m"
+        + (", DIVERGED" if s["diverged"] else "")
+        + (f", joints beyond their limits [rad]: {excess}" if excess else "")
+    )
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="vtrack simulate", description=__doc__)
+    p.add_argument("--robot", default="arm3dof", help="NAME (config/robots/) or FILE.yaml")
     p.add_argument("--controller", choices=CONTROLLER_TYPES, default="paper")
     p.add_argument(
         "--trajectory", default="circle", help="static|circle|figure8|random|steps|FILE.csv"
@@ -199,6 +365,37 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--noise-px", type=float, default=0.0)
     p.add_argument("--quantization-px", type=float, default=0.0)
     p.add_argument("--latency-steps", type=int, default=0)
+    plant = p.add_argument_group("the plant that is not the model (issue 13)")
+    plant.add_argument("--plant-urdf", default="", help="the plant's URDF (same joints)")
+    plant.add_argument(
+        "--param-error", type=float, default=0.0, help="F: each plant parameter × (1 ± ≤ F)"
+    )
+    plant.add_argument("--coulomb", type=float, default=0.0, help="N m, dry friction")
+    plant.add_argument("--stiction", type=float, default=0.0, help="N m, break-away torque")
+    plant.add_argument("--encoder-bits", type=int, default=0, help="per revolution; 0 = exact")
+    plant.add_argument(
+        "--velocity-source", choices=JointSensor.SOURCES, default="exact",
+        help="q̇ the controller sees: exact, or differentiated from the measured positions",
+    )  # fmt: skip
+    plant.add_argument(
+        "--velocity-filter", type=float, default=0.0, help="Hz, low-pass of a differentiated q̇"
+    )
+    plant.add_argument("--torque-noise", type=float, default=0.0, help="N m, σ per joint")
+    plant.add_argument(
+        "--x-hat-offset", type=float, default=0.0, help="m, x̂(0) off the first measured ray"
+    )
+    timing = p.add_argument_group("timing (issue 12)")
+    timing.add_argument(
+        "--actuation-delay", type=float, default=0.0, help="s from a sample to its command acting"
+    )
+    timing.add_argument(
+        "--timer-jitter", type=float, default=0.0, help="s, random extra delay of each tick"
+    )
+    timing.add_argument(
+        "--prediction", type=float, default=None,
+        help="s, the controller's prediction (default: the config's, or when it gives none the "
+        "actuation delay + half the jitter)",
+    )  # fmt: skip
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--settle", type=float, default=None, help="s (default: half the run)")
     p.add_argument("--config", default=None, help="YAML (default: config/controller.yaml)")
@@ -220,6 +417,7 @@ def main(argv: list[str] | None = None) -> int:
         make_trajectory(spec)
         settings = replace(
             SimSettings(**sim),
+            robot=args.robot,
             duration=args.duration,
             trajectory=spec,
             controller_type=args.controller,
@@ -229,6 +427,18 @@ def main(argv: list[str] | None = None) -> int:
             noise_px=args.noise_px,
             quantization_px=args.quantization_px,
             latency_steps=args.latency_steps,
+            plant_urdf=args.plant_urdf,
+            param_error=args.param_error,
+            coulomb=args.coulomb,
+            stiction=args.stiction,
+            encoder_bits=args.encoder_bits,
+            velocity_source=args.velocity_source,
+            velocity_filter_hz=args.velocity_filter,
+            torque_noise=args.torque_noise,
+            x_hat_offset=args.x_hat_offset,
+            actuation_delay=args.actuation_delay,
+            timer_jitter=args.timer_jitter,
+            prediction=args.prediction,
             seed=args.seed,
             settle=args.duration / 2 if args.settle is None else args.settle,
         )
@@ -237,12 +447,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"vtrack simulate: error: {exc}")
         return 2
     s = result.summary
-    print(
-        f"{s['controller']} on {s['trajectory']}: RMS {s['image_error_rms_px']:.3f} px, "
-        f"max {s['image_error_max_px']:.3f} px (t ≥ {settings.settle:g} s), "
-        f"settle {s['settle_time_s']}, torque peak {s['torque_peak_nm']:.3f} N m"
-        + (", DIVERGED" if s["diverged"] else "")
-    )
+    print(one_line(s, settings.settle))
+    if s["x_hat_error_final_m"] is not None:
+        conv = s["x_hat_converged_s"]
+        limit = f"{X_HAT_CONVERGED_M * 1000:g} mm"
+        print(
+            f"|x̂ − x|: {s['x_hat_error_final_m'] * 1000:.2f} mm at the end, "
+            + (f"below {limit} from t = {conv:.2f} s" if conv is not None else f"not below {limit}")
+        )
     if args.out:
         result.save(Path(args.out))
         print(f"wrote {args.out}/summary.json and timeseries.npz")

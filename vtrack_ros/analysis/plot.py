@@ -25,28 +25,41 @@ SHOWN_MAX = 8  # parameters drawn at most: those that change most (the paper sho
 OUTSIDE = {"loc": "upper left", "bbox_to_anchor": (1.01, 1.0), "fontsize": 9}  # legends
 
 
+ZERO_RELATIVE = 1e-9  # |φ̂(0)| below this × the largest |φ̂(0)| counts as a zero start
+
+
+def _starts(phi: np.ndarray) -> np.ndarray:
+    """|φ̂(0)| per column (p,), with round-off starts (e.g. 1e-17 after one step) set to 0."""
+    first = np.abs(phi[0])
+    return np.where(first > ZERO_RELATIVE * np.nanmax(first, initial=0.0), first, 0.0)
+
+
+def _scales(phi: np.ndarray) -> np.ndarray:
+    """Size of each column (p,): |φ̂(0)|, or the largest |φ̂| when φ̂(0) = 0 (or 1)."""
+    first = _starts(phi)
+    peak = np.nanmax(np.abs(phi), axis=0)
+    return np.where(first > 0, first, np.where(peak > 0, peak, 1.0))
+
+
 def normalised(phi: np.ndarray) -> tuple[np.ndarray, bool]:
     """φ̂ (N, p) divided by |φ̂(0)| per column when magnitudes differ by > 10×; (array, divided).
 
-    A column whose initial value is 0 is divided by its largest magnitude instead (or 1).
+    A column whose initial value is 0 (or round-off of 0) is divided by its largest magnitude
+    instead (or 1).
     """
-    first = np.abs(phi[0])
+    first = _starts(phi)
     nonzero = first[first > 0]
     if len(nonzero) < 2 or nonzero.max() <= 10 * nonzero.min():
         return phi, False
-    peak = np.nanmax(np.abs(phi), axis=0)
-    scale = np.where(first > 0, first, np.where(peak > 0, peak, 1.0))
-    return phi / scale, True
+    return phi / _scales(phi), True
 
 
 def most_changed(phi: np.ndarray, count: int = SHOWN_MAX) -> np.ndarray:
     """Indices of the (at most ``count``) columns of φ̂ (N, p) that change most, relative to
     their size (|φ̂(0)|, or the largest |φ̂| when φ̂(0) = 0); constant columns are left out,
     columns with φ̂(0) ≠ 0 come first (their ratio to the initial guess means something)."""
-    first = np.abs(phi[0])
-    peak = np.nanmax(np.abs(phi), axis=0)
-    scale = np.where(first > 0, first, np.where(peak > 0, peak, 1.0))
-    change = np.nanmax(np.abs(phi - phi[0]), axis=0) / scale
+    first = _starts(phi)
+    change = np.nanmax(np.abs(phi - phi[0]), axis=0) / _scales(phi)
     moving = np.flatnonzero(change > 1e-9)
     order = np.lexsort((-change[moving], first[moving] == 0))
     return np.sort(moving[order][:count])

@@ -46,7 +46,7 @@ class Camera:
         height: int = PAPER_RESOLUTION[1],
         T_ec: np.ndarray | None = None,
     ) -> Camera:
-        return cls(intrinsic_matrix(fx, fy, cx, cy), width, height, _pose(T_ec))
+        return cls(intrinsic_matrix(fx, fy, cx, cy), width, height, hand_eye_pose(T_ec))
 
     @classmethod
     def from_camera_info(
@@ -98,7 +98,8 @@ class Camera:
         )
 
 
-def _pose(T: np.ndarray | None) -> np.ndarray:
+def hand_eye_pose(T: np.ndarray | None) -> np.ndarray:
+    """A checked homogeneous transform (4, 4) (identity for None); raises ValueError."""
     if T is None:
         return np.eye(4)
     T = np.asarray(T, dtype=float)

@@ -1,27 +1,50 @@
-"""The paper's tracking controller (23), observer (30)-(32) and adaptation (33), and baselines.
+"""The paper's tracking controller (23), observer (30)-(32) and adaptation (33).
 
 ``TrackingController.step(q, q̇, y, ẏ, dt)`` computes the torque for the current sample and
-then integrates x̂ and φ̂ over the period (explicit Euler, once per control period).
-``controller_type`` selects the paper's controller or a baseline behind the same interface:
-``no_adaptation`` (φ̂ frozen), ``no_observer`` (x̂ frozen at its initial value) and
-``kinematic_ibvs`` (joint velocity −λ Ĵ⁺ Δy with the depth of the frozen x̂, tracked by a
-computed-torque velocity loop on the nominal model).
+then integrates x̂ and φ̂ over the period (explicit Euler, once per control period): the
+common part (posture, x̂(0), prediction, kinematics) in :meth:`TrackingController.step`, the
+paper's law whole in :meth:`TrackingController.law`. ``ControllerOptions.controller_type``
+selects the law: constructing a ``TrackingController`` gives the class of that name in
+:data:`vtrack_ros.core.baselines.LAWS` (``no_adaptation``, ``no_observer``,
+``kinematic_ibvs``), each a small subclass behind the same ``step``.
+
+Gains K1 and K2 given empty are derived from the model at the posture q_posture (by default
+the first measured q): :func:`~vtrack_ros.core.gains.model_gains`. q̇_r carries a posture
+term in the null space of D̂ and is bounded near the joint limits and by the velocity limits
+(:mod:`vtrack_ros.core.redundancy`), both additions to the paper's (16).
 """
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 
 from vtrack_ros.core import jacobians as jac
 from vtrack_ros.core.camera import Camera
-from vtrack_ros.core.gains import ControllerOptions, Gains
+from vtrack_ros.core.gains import ControllerOptions, Gains, model_gains
+from vtrack_ros.core.physical import PhysicalSet
+from vtrack_ros.core.redundancy import JointLimits, limit_velocity, posture_velocity
 from vtrack_ros.core.robot import RobotModel
 
-# smallest scale per kind of parameter, so zero entries of φ̂(0) still adapt (kg, kg m, kg m²)
+# smallest scale per kind of parameter, so zero entries of φ̂(0) still adapt (kg, kg m, kg m²,
+# kg m², N m s/rad); the Coulomb parameters' is the gain coulomb_scale (N m). Measured for it
+# (arm3dof): with 1e-2 φ̂_c reached only 0.0085/0.0001/0.0056 of a plant's 0.02 N m in 20 s
+# (issue 13's plant ≠ model cell 3.56 px, seed 0); 0.05 tracks it at 0.92 px; 0.1 at 0.76 px,
+# but then 10 ms actuation delay + 2 frames + 5 ms jitter (no friction) drove φ̂_c of joint 2
+# to 0.022 N m and cost 1.08 px (0.44 with 1e-2, 0.61 with 0.05): the lag of a delay looks like
+# dry friction to (33). The cost of 0.05: 0.5× parameters 0.73 px (0.31 with 1e-2; 0.51 with
+# 0.07, 0.41 with 0.085, whose delay case is 0.79 / 0.94 px).
 _SCALE_FLOOR = {"m": 1e-2, "mc": 1e-3, "I": 1e-5, "armature": 1e-4, "friction": 1e-3}
 _DIRECTIONAL_STEP = 1e-6  # s: step of the directional derivative for q̈̄_r
+# Integration of x̂ and φ̂ over a step's dt (the true time since the last step, e.g. after the
+# process was descheduled): x̂ in Euler sub-steps of at most MAX_SUBSTEP, re-evaluating (30);
+# both over at most MAX_ELAPSED, since the rates of a longer gap were never measured (after a
+# 0.3 s stall the torque peak was 0.407 N m with 0.02 s, 0.432 with 0.05 s, 0.867 with the
+# whole 0.31 s, against 0.378 N m while tracking before; test_core_arms).
+MAX_SUBSTEP = 0.01  # s
+MAX_ELAPSED = 0.02  # s: two periods at 100 Hz
 
 
 @dataclass(frozen=True)
@@ -38,15 +61,20 @@ class StepResult:
     xi: np.ndarray  # (2,) observer error ξ = B [x̂; 1]
     phi_hat: np.ndarray  # (n_phi,) estimated dynamic parameters
     saturated: bool  # whether the torque limit clipped τ
+    at_limit: np.ndarray  # (n,) bool: joints held at a position limit (within 2 limit_margin)
 
 
-def parameter_scales(names: list[str], phi0: np.ndarray) -> np.ndarray:
-    """scale_i = max(|φ0_i|, floor of its kind) (n_phi,), for the per-parameter gain K5⁻¹."""
+def parameter_scales(
+    names: list[str], phi0: np.ndarray, coulomb: float = Gains.coulomb_scale
+) -> np.ndarray:
+    """scale_i = max(|φ0_i|, floor of its kind) (n_phi,), for the per-parameter gain K5⁻¹;
+    ``coulomb`` [N m]: the floor of the Coulomb parameters (the gain ``coulomb_scale``)."""
     floors = []
     for name in names:
         kind = name.split(".")[-1]
-        key = kind if kind in ("m", "armature", "friction") else kind[:2] if kind[0] == "m" else "I"
-        floors.append(_SCALE_FLOOR[key])
+        named = kind in ("m", "armature", "friction", "coulomb")
+        key = kind if named else kind[:2] if kind[0] == "m" else "I"
+        floors.append(coulomb if key == "coulomb" else _SCALE_FLOOR[key])
     return np.maximum(np.abs(phi0), np.array(floors))
 
 
@@ -60,9 +88,26 @@ def initial_x_hat(camera: Camera, T_e: np.ndarray, y: np.ndarray, depth: float) 
 class TrackingController:
     """Wang–Liu–Chen controller for an eye-in-hand arm (the paper's eqs. 16–33).
 
+    ``adapts`` / ``observes``: whether (33) and (30) run (the ablations switch one off).
+
     ``robot`` is the controller's model (its kinematics are trusted; its dynamic parameters
-    give φ̂(0) unless ``phi0`` is given); ``y_d`` defaults to the principal point.
+    give φ̂(0) unless ``phi0`` is given); ``y_d`` defaults to the principal point;
+    ``q_posture`` (n,), the posture of the null-space term and the pose at which K1 and K2
+    are derived from the model, defaults to the first q given to :meth:`step`.
     """
+
+    adapts = True
+    observes = True
+
+    def __new__(cls, *args: object, **kwargs: object) -> TrackingController:
+        """The class of ``options.controller_type`` when constructed as TrackingController."""
+        if cls is TrackingController:
+            options = kwargs.get("options", args[3] if len(args) > 3 else None)
+            kind = (options or ControllerOptions()).controller_type
+            from vtrack_ros.core.baselines import LAWS  # the laws besides the paper's
+
+            cls = LAWS.get(kind, TrackingController)
+        return super().__new__(cls)
 
     def __init__(
         self,
@@ -72,6 +117,7 @@ class TrackingController:
         options: ControllerOptions | None = None,
         phi0: np.ndarray | None = None,
         y_d: np.ndarray | None = None,
+        q_posture: np.ndarray | None = None,
     ) -> None:
         self.robot = robot
         self.camera = camera
@@ -82,35 +128,84 @@ class TrackingController:
         if phi0.shape != (robot.n_phi,):
             raise ValueError(f"phi0: expected {robot.n_phi} values, got {phi0.size}")
         self.phi0 = phi0.copy()
-        self.scales = parameter_scales(robot.phi_names, phi0)
+        self.limits = JointLimits.of(robot)
+        self.q_posture: np.ndarray | None = None
         self.set_gains(gains)
+        if q_posture is not None:
+            self.set_posture(q_posture)
         self.reset()
 
     def set_gains(self, gains: Gains) -> None:
         """Replace the gains (validated; raises GainError)."""
         self.gains = gains.validated(self.n)
         g = self.gains
+        self.scales = parameter_scales(self.robot.phi_names, self.phi0, g.coulomb_scale)
+        self.physical = PhysicalSet.of(self.phi0, self.n, self.scales)
         self.lam = g.vec("lam", 2)
-        self.K1, self.K3 = g.vec("K1", self.n), g.vec("K3", self.n)
-        self.K2, self.K4 = g.vec("K2", 2), g.vec("K4", 2)
-        adapt = self.options.controller_type == "paper" or (
-            self.options.controller_type == "no_observer"
+        self.K3, self.K4 = g.vec("K3", self.n), g.vec("K4", 2)
+        self.K1: np.ndarray | None = None  # (n, n) once the posture is known
+        self.K2: np.ndarray | None = None  # (2, 2)
+        if self.q_posture is not None:
+            self._resolve_gains()
+        self.Gamma = np.zeros_like(self.scales)  # K5⁻¹ (n_phi,), once the posture is known
+
+    def set_posture(self, q_posture: np.ndarray) -> None:
+        """Set q_posture (n,) and derive the model gains there."""
+        q_posture = np.asarray(q_posture, dtype=float)
+        if q_posture.shape != (self.n,) or not np.all(np.isfinite(q_posture)):
+            raise ValueError(f"q_posture: expected {self.n} finite values, got {q_posture}")
+        self.q_posture = q_posture.copy()
+        self._resolve_gains()
+
+    def _resolve_gains(self) -> None:
+        """K1 (n, n) and K2 (2, 2): explicit ones as diagonals, empty ones from the model at
+        q_posture (a point on the ray through y_d at the nominal depth)."""
+        g = self.gains
+        K1, K2 = None, None
+        if g.from_model("K1") or g.from_model("K2"):
+            T_e, J = self.robot.kinematics(self.q_posture)
+            x = initial_x_hat(self.camera, T_e, self.y_d, g.nominal_depth)
+            D = jac.D_matrix(self.camera, T_e, J, self.y_d, x)
+            H = self.robot.mass_matrix(self.q_posture)
+            K1, K2 = model_gains(H, D, g.bandwidth, g.image_bandwidth, g.inertia_floor)
+        self.K1 = K1 if g.from_model("K1") else np.diag(g.vec("K1", self.n))
+        self.K2 = K2 if g.from_model("K2") else np.diag(g.vec("K2", 2))
+        H = self.robot.mass_matrix(self.q_posture)
+        self.inertia_scale = float(np.mean(np.maximum(np.diag(H), g.inertia_floor)))
+        self.Gamma = g.adapt_gain * self.scales**2 / self.inertia_scale * self.adapts
+
+    def gain_summary(self) -> str:
+        """One line with the per-joint gains in use: diag K1 and the image term's joint gain
+        diag(D̂ᵀ K2 D̂) at q_posture [N m s/rad] (for the node's start-up log)."""
+        if self.q_posture is None:
+            return "gains not resolved yet (no posture)"
+        T_e, J = self.robot.kinematics(self.q_posture)
+        x = initial_x_hat(self.camera, T_e, self.y_d, self.gains.nominal_depth)
+        D = jac.D_matrix(self.camera, T_e, J, self.y_d, x)
+        names = self.robot.joint_names
+        k1 = ", ".join(f"{j} {v:.4g}" for j, v in zip(names, np.diag(self.K1), strict=True))
+        k2 = ", ".join(
+            f"{j} {v:.4g}" for j, v in zip(names, np.diag(D.T @ self.K2 @ D), strict=True)
         )
-        self.Gamma = g.adapt_gain * self.scales**2 if adapt else np.zeros_like(self.scales)
+        source = {True: "from the model", False: "explicit"}
+        return (
+            f"K1 ({source[self.gains.from_model('K1')]}): {k1}; image term D̂ᵀK2D̂ "
+            f"({source[self.gains.from_model('K2')]}): {k2}; K2 diag "
+            f"{np.diag(self.K2).tolist()}"
+        )
 
     def reset(self, x_hat: np.ndarray | None = None) -> None:
         """Forget x̂ (re-initialised on the next measured ray, or set to ``x_hat``), keep φ̂."""
         self.x_hat = None if x_hat is None else np.asarray(x_hat, dtype=float).copy()
         if not hasattr(self, "phi_hat"):
             self.phi_hat = self.phi0.copy()
-
-    @property
-    def observing(self) -> bool:
-        return self.options.controller_type in ("paper", "no_adaptation")
+        self.last_tau: np.ndarray | None = None  # the command acting until the next one
+        self.sent: deque[np.ndarray] = deque(maxlen=32)  # recent commands, newest last
 
     # --- the paper's quantities -------------------------------------------------------------
     def nominal_velocity(
         self,
+        q: np.ndarray,
         T_e: np.ndarray,
         J: np.ndarray,
         y: np.ndarray,
@@ -118,16 +213,31 @@ class TrackingController:
         yd: np.ndarray,
         x_hat: np.ndarray,
         Bd: np.ndarray | None = None,
-    ) -> tuple[np.ndarray, np.ndarray, float]:
-        """q̇_r = −D̂⁺ (ẑ λ Δy − Ḃ x̂) (16), with D̂ (2, n) and ẑ; D̂⁺ damped by μ.
+    ) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
+        """(q̇_r, D̂ (2, n), ẑ, δ): q̇_r = −D̂⁺ (ẑ λ Δy − Ḃ x̂) (16), D̂⁺ damped by μ.
 
+        Added to the paper: the posture term −k_null (I − D̂⁺D̂)(q − q_posture) and the
+        bounds of the joint and velocity limits (:mod:`vtrack_ros.core.redundancy`);
+        δ (n,) is what the bounds changed in q̇_r (0 away from the limits).
         ``Bd``: Ḃ (2, 4) at these (q, y, q̇, ẏ) if already computed."""
         D = jac.D_matrix(self.camera, T_e, J, y, x_hat)
         z = jac.depth(self.camera, T_e, x_hat)
         if Bd is None:
             Bd = jac.B_dot(self.camera, T_e, J, y, qd, yd)
         rhs = z * self.lam * (y - self.y_d) - Bd @ jac.homogeneous(x_hat)
-        return -jac.damped_pinv(D, self.gains.pinv_damping) @ rhs, D, z
+        D_pinv = jac.damped_pinv(D, self.gains.pinv_damping)
+        return *self._redundancy(q, -D_pinv @ rhs, D, D_pinv), D, z
+
+    def _redundancy(
+        self, q: np.ndarray, qd_r: np.ndarray, D: np.ndarray, D_pinv: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(q̇_r plus the null-space posture term, bounded by the limits; what the bounds
+        changed) (n,) each."""
+        g = self.gains
+        if g.null_gain > 0 and self.q_posture is not None:
+            qd_r = qd_r + posture_velocity(D, D_pinv, q, self.q_posture, g.null_gain)
+        bounded = limit_velocity(qd_r, q, self.limits, g.limit_gain, g.limit_margin)
+        return bounded, bounded - qd_r
 
     def observer_rate(
         self,
@@ -154,22 +264,20 @@ class TrackingController:
         qd: np.ndarray,
         yd: np.ndarray,
         x_hat_dot: np.ndarray,
+        qd_r: np.ndarray,
     ) -> np.ndarray:
-        """q̈̄_r (n,): the derivative of q̇_r along (q̇, ẏ, x̂̇) with the rates held fixed (19).
+        """q̈̄_r (n,): the derivative of q̇_r along (q̇, ẏ, x̂̇) with the rates held fixed (19),
+        a one-sided difference over h = ``_DIRECTIONAL_STEP`` from the step's own q̇_r (n,)
+        (truncation h·q⃛_r/2: 5.9e-9 N m in the torque against the central difference).
 
         The part with accelerations, D̂⁺ (D̂ q̈ − ẑ ÿ), is added by ``step`` when estimates
         are given (weight ``accel_weight``); K3 sgn(s_q) covers what is left out.
         """
         h = _DIRECTIONAL_STEP
-        out = []
-        for sign in (1.0, -1.0):
-            T, J = self.robot.kinematics(q + sign * h * qd)
-            out.append(
-                self.nominal_velocity(
-                    T, J, y + sign * h * yd, qd, yd, self.x_hat + sign * h * x_hat_dot
-                )[0]
-            )
-        return (out[0] - out[1]) / (2 * h)
+        q_h = q + h * qd
+        T, J = self.robot.kinematics(q_h)
+        ahead = self.nominal_velocity(q_h, T, J, y + h * yd, qd, yd, self.x_hat + h * x_hat_dot)[0]
+        return (ahead - qd_r) / h
 
     # --- one control period -------------------------------------------------------------------
     def step(
@@ -182,27 +290,50 @@ class TrackingController:
         qdd: np.ndarray | None = None,
         ydd: np.ndarray | None = None,
         adapt: bool = True,
+        horizon: float | None = None,
     ) -> StepResult:
         """Torque (23) for the sample (q, q̇, y, ẏ), then integrate x̂ and φ̂ over ``dt`` [s].
 
+        With a horizon h > 0 (``horizon`` [s], a measured one; None: the gain ``prediction``)
+        the torque is computed for the state at t + h, when it will act (:meth:`predict`).
         ``adapt=False`` freezes the observer and the adaptation for this step (hold).
         """
         q, qd, y, yd = (np.asarray(a, dtype=float) for a in (q, qd, y, yd))
-        T_e, J = self.robot.kinematics(q)
+        if self.q_posture is None:
+            self.set_posture(q)
         if self.x_hat is None:
+            T_e, _ = self.robot.kinematics(q)
             self.x_hat = initial_x_hat(self.camera, T_e, y, self.gains.nominal_depth)
-        if self.options.controller_type == "kinematic_ibvs":
-            return self._ibvs_step(q, qd, y, T_e, J)
+        h = self.gains.prediction if horizon is None else horizon
+        if h > 0 and self.sent:
+            q, qd, y, yd = self.predict(q, qd, y, yd, qdd, ydd, h, dt)
+        result = self.law(q, qd, y, yd, dt, qdd, ydd, adapt)
+        self.sent.append(result.tau)
+        return result
+
+    def law(
+        self,
+        q: np.ndarray,
+        qd: np.ndarray,
+        y: np.ndarray,
+        yd: np.ndarray,
+        dt: float,
+        qdd: np.ndarray | None,
+        ydd: np.ndarray | None,
+        adapt: bool,
+    ) -> StepResult:
+        """The paper's law for one sample: q̇_r (16), q̈_r (19)-(20), τ (23), then (30), (33)."""
+        T_e, J = self.robot.kinematics(q)
         Bd = jac.B_dot(self.camera, T_e, J, y, qd, yd)  # shared by (16) and (30)
-        qd_r, D, z = self.nominal_velocity(T_e, J, y, qd, yd, self.x_hat, Bd)
-        if self.observing:
+        qd_r, delta, D, z = self.nominal_velocity(q, T_e, J, y, qd, yd, self.x_hat, Bd)
+        if self.observes:
             x_hat_dot, xi = self.observer_rate(T_e, J, y, qd, yd, Bd)
         else:
             x_hat_dot, xi = (
                 np.zeros(3),
                 jac.B_matrix(self.camera, T_e, y) @ jac.homogeneous(self.x_hat),
             )
-        qdd_r = self.nominal_acceleration(q, y, qd, yd, x_hat_dot)
+        qdd_r = self.nominal_acceleration(q, y, qd, yd, x_hat_dot, qd_r)
         w = self.gains.accel_weight
         if w > 0 and qdd is not None and ydd is not None:
             qdd_r = qdd_r + w * jac.damped_pinv(D, self.gains.pinv_damping) @ (D @ qdd - z * ydd)
@@ -212,14 +343,66 @@ class TrackingController:
         F = self.robot.regressor(q, qd, qd_r, qdd_r)
         eps = self.gains.boundary
         sgn = np.clip(s_q / eps, -1.0, 1.0) if eps > 0 else np.sign(s_q)
-        tau = F @ self.phi_hat - self.K1 * s_q - D.T @ (self.K2 * z * s_y) - self.K3 * sgn
+        # the image term sees the bounded reference too: ẑ s_y − D̂ δ = D̂ s_q by (36), so a
+        # joint held at its limit is not pushed through it by the image error
+        s_image = z * s_y - D @ delta
+        tau = F @ self.phi_hat - self.K1 @ s_q - D.T @ (self.K2 @ s_image) - self.K3 * sgn
         tau, saturated = self._limit(tau)
+        self.last_tau = tau
         if adapt:
-            self._adapt(F, s_q, dt)
-            self.x_hat = self.x_hat + dt * x_hat_dot
+            elapsed = min(dt, MAX_ELAPSED)
+            if not (saturated and self.gains.anti_windup):
+                self._adapt(F, s_q, elapsed)
+            self._integrate_observer(elapsed, x_hat_dot, (T_e, J, y, qd, yd, Bd))
         return StepResult(
-            tau, dy, s_y, s_q, qd_r, z, self.x_hat.copy(), xi, self.phi_hat.copy(), saturated
-        )
+            tau, dy, s_y, s_q, qd_r, z, self.x_hat.copy(), xi, self.phi_hat.copy(), saturated,
+            self.limits.near(q, 2 * self.gains.limit_margin),
+        )  # fmt: skip
+
+    def _integrate_observer(self, elapsed: float, x_hat_dot: np.ndarray, sample: tuple) -> None:
+        """x̂ over ``elapsed`` s in Euler sub-steps ≤ MAX_SUBSTEP, (30) re-evaluated at each
+        (with the sample's B, Ḃ: ``sample`` = (T_e, J, y, q̇, ẏ, Ḃ)); once per control period
+        as the paper integrates when ``elapsed`` is one period."""
+        n_sub = max(1, int(np.ceil(elapsed / MAX_SUBSTEP - 1e-9)))
+        h = elapsed / n_sub
+        for i in range(n_sub):
+            if i > 0 and self.observes:
+                x_hat_dot = self.observer_rate(*sample)[0]
+            self.x_hat = self.x_hat + h * x_hat_dot
+
+    def predict(
+        self,
+        q: np.ndarray,
+        qd: np.ndarray,
+        y: np.ndarray,
+        yd: np.ndarray,
+        qdd: np.ndarray | None,
+        ydd: np.ndarray | None,
+        h: float,
+        period: float,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(q, q̇, y, ẏ) predicted h [s] ahead (an addition to the paper, for actuation delay).
+
+        Over [t, t + h] the commands already sent act: the one computed j periods ago over
+        [t − j T + h, t − (j − 1) T + h] (T = ``period``), so piece by piece
+        q̈ = H⁻¹(τ_j − C q̇ − g − b q̇) by the nominal model (the URDF's; its error enters
+        only as ½ q̈ h²), in second-order Taylor steps; the image moves with
+        ÿ = Ĵ q̈ + (the object's part), Ĵ = D̂/ẑ: ``ydd`` is ÿ − Ĵ ``qdd`` as the rate
+        estimators give it (ego_motion: the object's part with ``qdd`` = 0).
+        """
+        J_img = self.image_jacobian(q, y)
+        known = np.zeros(2) if ydd is None else np.asarray(ydd, dtype=float)
+        if ydd is not None and qdd is not None:
+            known = known - J_img @ np.asarray(qdd, dtype=float)
+        pieces = max(1, int(np.ceil(h / period - 1e-9)))
+        for j in range(pieces, 0, -1):
+            length = h - (j - 1) * period - max(0.0, h - j * period)
+            tau = self.sent[-min(j, len(self.sent))]
+            acc = self.robot.forward_dynamics(q, qd, tau)
+            y_acc = J_img @ acc + known
+            q, qd = q + length * qd + 0.5 * length**2 * acc, qd + length * acc
+            y, yd = y + length * yd + 0.5 * length**2 * y_acc, yd + length * y_acc
+        return q, qd, y, yd
 
     def image_jacobian(self, q: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Ĵ = D̂ / ẑ (2, n): image velocity per joint rate for the estimated point.
@@ -233,16 +416,29 @@ class TrackingController:
         return D / jac.depth(self.camera, T_e, self.x_hat)
 
     def hold(self, q: np.ndarray, qd: np.ndarray, damping: float) -> np.ndarray:
-        """Safe-hold torque (n,): gravity compensation with the current φ̂ minus damping·q̇."""
-        tau = self.robot.gravity_regressor(np.asarray(q, dtype=float)) @ self.phi_hat
-        return self._limit(tau - damping * np.asarray(qd, dtype=float))[0]
+        """Safe-hold torque (n,): gravity compensation minus damping·q̇, the gravity of the
+        current φ̂ projected onto the physical set (masses ≥ 10 % of their initial value,
+        pseudo-inertias ⪰ 0: :mod:`~vtrack_ros.core.physical`)."""
+        phi = self.physical.project(self.phi_hat)
+        tau = self.robot.gravity_regressor(np.asarray(q, dtype=float)) @ phi
+        self.last_tau = self._limit(tau - damping * np.asarray(qd, dtype=float))[0]
+        self.sent.append(self.last_tau)  # in flight too, for a prediction after the hold
+        return self.last_tau
 
     def _adapt(self, F: np.ndarray, s_q: np.ndarray, dt: float) -> None:
-        """φ̂̇ = −K5⁻¹ Fᵀ s_q (33), projected onto |φ̂ − φ̂(0)| ≤ bound · scale."""
+        """φ̂̇ = −K5⁻¹ Fᵀ s_q (33), projected onto |φ̂ − φ̂(0)| ≤ bound · scale and onto
+        armature, viscous and Coulomb friction ≥ 0, then (with ``physical_projection``) onto
+        the physical set C. Each is an exact projection in the metric of the diagonal K5 onto a
+        convex set that holds the true φ (C: :mod:`~vtrack_ros.core.physical`), so none moves
+        φ̂ farther from it in that metric, and V (41) does not grow by them: the paper's
+        Lyapunov argument holds (test_equations)."""
         phi = self.phi_hat - dt * self.Gamma * (F.T @ s_q)
         if self.gains.phi_bound > 0:
             r = self.gains.phi_bound * self.scales
             phi = np.clip(phi, self.phi0 - r, self.phi0 + r)
+        phi[10 * self.n :] = np.maximum(phi[10 * self.n :], 0.0)  # per joint: never negative
+        if self.gains.physical_projection:
+            phi = self.physical.project(phi)
         self.phi_hat = phi
 
     def _limit(self, tau: np.ndarray) -> tuple[np.ndarray, bool]:
@@ -253,28 +449,3 @@ class TrackingController:
             return tau, False
         clipped = np.clip(tau, -lim, lim)
         return clipped, bool(np.any(clipped != tau))
-
-    def _ibvs_step(
-        self, q: np.ndarray, qd: np.ndarray, y: np.ndarray, T_e: np.ndarray, J: np.ndarray
-    ) -> StepResult:
-        """Kinematic IBVS: q̇_d = −λ Ĵ⁺ Δy, Ĵ = D̂ / ẑ, tracked by computed torque."""
-        D = jac.D_matrix(self.camera, T_e, J, y, self.x_hat)
-        z = jac.depth(self.camera, T_e, self.x_hat)
-        dy = y - self.y_d
-        qd_d = -jac.damped_pinv(D / z, self.gains.pinv_damping / z) @ (self.lam * dy)
-        a = self.gains.ibvs_kv * (qd_d - qd)
-        tau, saturated = self._limit(self.robot.regressor(q, qd, qd, a) @ self.phi_hat)
-        xi = jac.B_matrix(self.camera, T_e, y) @ jac.homogeneous(self.x_hat)
-        zero2 = np.zeros(2)
-        return StepResult(
-            tau,
-            dy,
-            zero2,
-            qd - qd_d,
-            qd_d,
-            z,
-            self.x_hat.copy(),
-            xi,
-            self.phi_hat.copy(),
-            saturated,
-        )

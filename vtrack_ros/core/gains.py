@@ -19,18 +19,61 @@ class Gains:
 
     Scalars or per-axis sequences: ``lam``, ``K2``, ``K4`` per image axis (2), ``K1``, ``K3``
     per joint (n). Units: λ [1/s]; K1 [N m s/rad]; K2 [N m / (px² m)·s] on D̂ᵀ ẑ s_y;
-    K3 [N m]; K4 [1/s]; ``adapt_gain`` γ [1/(N m s)·(unit of φ)²], the adaptation gain matrix
-    K5⁻¹ = γ diag(scale_i²), scale_i = max(|φ̂(0)_i|, floor of its kind) (so masses and
-    inertias, three orders of magnitude apart, adapt at comparable relative rates).
+    K3 [N m]; K4 [1/s]; ``adapt_gain`` γ [rad/s per (rad/s)·s], the adaptation gain matrix
+    K5⁻¹ = γ diag(scale_i²) / h̄, scale_i = max(|φ̂(0)_i|, floor of its kind) (so masses and
+    inertias, three orders of magnitude apart, adapt at comparable relative rates) and h̄ the
+    mean diagonal of H̃(q_posture) [kg m²] (so the adaptation's speed relative to the arm's
+    dynamics does not grow with the arm's size: on the 3-DOF arm h̄ = 0.0167 kg m², and
+    γ = 8.4 would be the former γ = 500 without h̄; without it a UR5 diverged). The default
+    γ = 4 keeps a margin for actuation delay: at 8.4 the Panda diverged with 10 ms of it.
+    ``coulomb_scale`` [N m] is the floor of the Coulomb parameters (an addition to the paper's
+    φ, :mod:`vtrack_ros.core.robot`), whose φ̂(0) is 0: 0.05 adapts them to a plant's 0.02 N m
+    within 10 s (core/controller.py's _SCALE_FLOOR says what the other values cost); 0 leaves
+    them at φ̂(0), the paper's φ (config/paper_as_printed.yaml: with 0.05 its pure sgn K3
+    term and the adapting dry friction diverged, 182 px, against 15.8 px with 0.01).
+
+    ``K1`` and ``K2`` empty (the default) mean *from the model* (:func:`model_gains`):
+    K1 = ``bandwidth`` · H̃(q0) and K2 = ``image_bandwidth`` · (D̂ H̃⁻¹ D̂ᵀ)⁻¹, so the same
+    numbers give the same closed-loop rates [rad/s] on any arm; given explicitly they keep
+    their old meaning. ``null_gain`` [1/s] pulls the null space of the image task toward the
+    posture; ``limit_gain`` [1/s] and ``limit_margin`` [rad] bound q̇_r near a joint limit
+    (:mod:`vtrack_ros.core.redundancy`). ``prediction`` [s]: the command is computed for the
+    state predicted that far ahead, the time it takes to act (:meth:`TrackingController.step`);
+    0 here and in config/controller.yaml (lockstep has no actuation delay to compensate, and
+    a prediction without one made large target steps chatter at the torque limit); set it to
+    the actuation delay (`vtrack simulate --actuation-delay` does; the node's
+    ``prediction_measured`` adds the measured age of each joint state; bench/timing.py
+    measures what it buys).
+    ``anti_windup``: a step whose torque saturates does not adapt. ``physical_projection``:
+    after each adaptation step φ̂ is projected onto the physically consistent parameters (per
+    body a positive semi-definite pseudo-inertia and at least 10 % of the initial mass;
+    armature and friction ≥ 0), exactly in the metric of K5 (:mod:`vtrack_ros.core.physical`),
+    so the Lyapunov argument of (33) keeps holding. On by default: on the 3-DOF arm φ̂ ended
+    non-physical in 21 of the 46 runs of bench/accuracy.py's robustness part without it,
+    and the tracking did not change by more than ±0.03 px in the cells measured (0.147 px
+    exact, 0.301 at 0.5×, 0.440 with 10 ms delay + 2 frames + 5 ms jitter, 3.52 px with the
+    plant ≠ model of issue 13 at the former Coulomb floor). (The earlier projection, which
+    kept each body's centre of mass and was not a projection in the K5 metric, took the
+    10 ms + 2 frames case from 0.295 to 47.6 px.) The hold always uses the projected φ̂.
     """
 
     lam: float | tuple[float, ...] = 20.0
-    K1: float | tuple[float, ...] = 0.5
-    K2: float | tuple[float, ...] = 5.0e-8
+    K1: float | tuple[float, ...] = ()
+    K2: float | tuple[float, ...] = ()
+    bandwidth: float = 30.0  # rad/s: K1 = bandwidth · H̃(q0) when K1 is empty
+    image_bandwidth: float = 5.0  # rad/s: K2 = image_bandwidth · Λ(q0) when K2 is empty
+    inertia_floor: float = 1e-3  # kg m²: least diagonal of H̃ (joints with tiny inertia)
+    null_gain: float = 2.0  # 1/s: posture term in the null space of D̂; 0 = none
+    limit_gain: float = 5.0  # 1/s: speed toward a joint limit ≤ limit_gain · distance
+    limit_margin: float = 0.02  # rad: the limits are approached no closer than this
+    prediction: float = 0.0  # s: the state is predicted this far ahead (actuation delay)
+    anti_windup: bool = True  # no adaptation in a step whose torque saturates
+    physical_projection: bool = True  # φ̂ projected onto physical parameters after (33)
     K3: float | tuple[float, ...] = 0.0
     boundary: float = 0.05  # rad/s: boundary layer of sgn(s_q); 0 = the paper's sgn
     K4: float | tuple[float, ...] = 5.0
-    adapt_gain: float = 500.0
+    adapt_gain: float = 4.0
+    coulomb_scale: float = 0.05  # N m: adaptation scale floor of φ̂'s Coulomb parameters; 0 = none
     accel_weight: float = 1.0  # weight of the q̈_r part that needs estimated q̈, ÿ (19)-(20)
     pinv_damping: float = 1.0  # μ of the damped pseudo-inverse of D̂ [px m/rad]
     phi_bound: float = 10.0  # projection: |φ̂_i − φ̂(0)_i| ≤ phi_bound · scale_i; 0 = off
@@ -43,13 +86,17 @@ class Gains:
         for f in fields(self):
             value = getattr(self, f.name)
             arr = np.atleast_1d(np.asarray(value, dtype=float))
-            if f.name in per and arr.size not in (1, per[f.name]):
+            derived = f.name in ("K1", "K2") and arr.size == 0
+            if f.name in per and arr.size not in (1, per[f.name]) and not derived:
                 raise GainError(
                     f"gain {f.name}: expected 1 or {per[f.name]} values, got {arr.size}"
                 )
             if not np.all(np.isfinite(arr)):
                 raise GainError(f"gain {f.name}: must be finite, got {value}")
-            positive = f.name in ("lam", "K1", "K4", "pinv_damping", "ibvs_kv", "nominal_depth")
+            positive = f.name in (
+                "lam", "K1", "K4", "pinv_damping", "ibvs_kv", "nominal_depth", "bandwidth",
+                "image_bandwidth", "inertia_floor",
+            )  # fmt: skip
             if positive and np.any(arr <= 0):
                 raise GainError(f"gain {f.name}: must be > 0, got {value}")
             if np.any(arr < 0):
@@ -57,6 +104,10 @@ class Gains:
         if self.accel_weight > 1:
             raise GainError(f"gain accel_weight: must be in [0, 1], got {self.accel_weight}")
         return self
+
+    def from_model(self, name: str) -> bool:
+        """Whether gain ``name`` (K1 or K2) is to be derived from the model (given empty)."""
+        return np.asarray(getattr(self, name)).size == 0
 
     def vec(self, name: str, size: int) -> np.ndarray:
         """Gain ``name`` as a (size,) vector."""
@@ -66,6 +117,35 @@ class Gains:
         """A copy with some gains changed (lists become tuples)."""
         fixed = {k: tuple(v) if isinstance(v, list) else v for k, v in changes.items()}
         return replace(self, **fixed)
+
+
+def model_gains(
+    H: np.ndarray,
+    D: np.ndarray,
+    bandwidth: float,
+    image_bandwidth: float,
+    inertia_floor: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(K1 (n, n), K2 (2, 2)) for the closed-loop rates ``bandwidth``, ``image_bandwidth``.
+
+    H (n, n) is the joint-space inertia at the start pose (URDF inertias plus armature) and
+    D (2, n) the image Jacobian D̂ there, for a point on the optical axis at the nominal
+    depth. H̃ = H with its diagonal raised to at least ``inertia_floor`` (a joint whose
+    URDF inertia is ~0 still gets a gain). Then
+    - K1 = bandwidth · H̃: the s_q loop H ṡ_q = −K1 s_q decays at ``bandwidth`` in every
+      joint direction;
+    - K2 = image_bandwidth · Λ, Λ = (D H̃⁻¹ Dᵀ)⁻¹ the inertia seen in the image directions:
+      the image term −Dᵀ K2 ẑ s_y = −Dᵀ K2 D s_q (Property 2) makes D s_q = ẑ s_y decay at
+      ``image_bandwidth`` more. Λ ∝ 1/|D|², so K2 scales as 1/(focal length² · lever²),
+      which is what makes one number fit any camera in pixel units and any arm.
+    Both are symmetric positive (semi-)definite, as the paper's Lyapunov argument needs.
+    """
+    H = 0.5 * (H + H.T)
+    H_floor = H + np.diag(np.maximum(inertia_floor - np.diag(H), 0.0))
+    K1 = bandwidth * H_floor
+    Lam = np.linalg.inv(D @ np.linalg.solve(H_floor, D.T))
+    K2 = image_bandwidth * 0.5 * (Lam + Lam.T)
+    return K1, K2
 
 
 @dataclass(frozen=True)

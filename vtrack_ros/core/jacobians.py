@@ -3,6 +3,12 @@
 All functions take the end-effector pose ``T_e`` (4, 4) and its frame Jacobian ``J`` (6, n)
 expressed in the LOCAL end-effector frame ([v; ω], pinocchio's ``pin.LOCAL``), so one
 kinematics evaluation serves every matrix of a control step.
+
+They run several times per control step on 2–4-vectors, where numpy's per-call overhead is
+the cost, so each uses as few array operations as it can (no ``np.eye``, ``np.append`` or
+``np.outer`` temporaries). T_e⁻¹, D, z and B are bit for bit the plain formulas'; Ḃ and
+D⁺ (its 2 × 2 inverse written out) differ by rounding (≤ 1e-16 and 3e-16 relative), which the
+controller's difference of q̇_r over 1e-6 s amplifies to ~1e-12 N m in τ (test_node_torques).
 """
 
 from __future__ import annotations
@@ -11,29 +17,54 @@ import numpy as np
 
 from vtrack_ros.core.camera import Camera
 
+_LAST_ROW = np.array([0.0, 0.0, 0.0, 1.0])
+_LAST_ROW.flags.writeable = False
+
 
 def skew(w: np.ndarray) -> np.ndarray:
     """[w]× (3, 3) of w (3,)."""
-    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+    a, b, c = np.asarray(w, dtype=float).tolist()
+    return np.array([[0.0, -c, b], [c, 0.0, -a], [-b, a, 0.0]])
+
+
+_last_inverse: tuple[np.ndarray, np.ndarray] | None = None  # (T, T⁻¹) of a read-only T
 
 
 def inverse_pose(T: np.ndarray) -> np.ndarray:
-    """T⁻¹ (4, 4) of a homogeneous transform."""
-    R, p = T[:3, :3], T[:3, 3]
-    Ti = np.eye(4)
-    Ti[:3, :3] = R.T
-    Ti[:3, 3] = -R.T @ p
+    """T⁻¹ (4, 4) of a homogeneous transform: [Rᵀ, −Rᵀ p; 0 0 0 1].
+
+    A read-only T that owns its data cannot change (:meth:`RobotModel.kinematics` returns
+    such poses), so the inverse of the last one is kept and handed out again, read-only, when
+    the same T comes back: a control step inverts each pose it evaluates 2–4 times.
+    """
+    global _last_inverse
+    last = _last_inverse
+    if last is not None and last[0] is T:
+        return last[1]
+    Rt = T[:3, :3].T
+    Ti = np.empty((4, 4))
+    Ti[:3, :3] = Rt
+    Ti[:3, 3] = -(Rt @ T[:3, 3])
+    Ti[3] = _LAST_ROW
+    if not T.flags.writeable and T.flags.owndata:
+        Ti.flags.writeable = False
+        _last_inverse = (T, Ti)
     return Ti
 
 
 def homogeneous(x: np.ndarray) -> np.ndarray:
     """[x; 1] (4,) of a point x (3,) (a 4-vector is returned as it is)."""
-    return np.append(x, 1.0) if len(x) == 3 else np.asarray(x, dtype=float)
+    if len(x) != 3:
+        return np.asarray(x, dtype=float)
+    xh = np.empty(4)
+    xh[:3] = x
+    xh[3] = 1.0
+    return xh
 
 
 def image_row_matrix(camera: Camera, y: np.ndarray) -> np.ndarray:
     """P − y m3ᵀ (2, 4), the factor shared by B and D."""
-    return camera.P - np.outer(y, camera.m3)
+    return camera.P - np.asarray(y, dtype=float)[:, None] * camera.m3
 
 
 def depth(camera: Camera, T_e: np.ndarray, x: np.ndarray) -> float:
@@ -53,8 +84,8 @@ def D_matrix(
 
     For a fixed point, p = T_e⁻¹ x moves as ∂p/∂q = −J_v + [p]× J_ω; the 4th row is zero.
     """
-    p = (inverse_pose(T_e) @ homogeneous(x))[:3]
-    dp_dq = -J[:3] + skew(p) @ J[3:]
+    p = inverse_pose(T_e)[:3] @ homogeneous(x)
+    dp_dq = skew(p) @ J[3:] - J[:3]
     return image_row_matrix(camera, y)[:, :3] @ dp_dq
 
 
@@ -69,19 +100,32 @@ def B_dot(
     """Ḃ (2, 4), the total time derivative of B(q(t), y(t)).
 
     Ḃ = −ẏ m3ᵀ T_e⁻¹ + (P − y m3ᵀ) d(T_e⁻¹)/dt, with
-    d(T_e⁻¹)/dt = [−[ω]× Rᵀ, [ω]× Rᵀ p_e − v; 0 0] and (v, ω) = J q̇ (local frame).
+    d(T_e⁻¹)/dt = [−[ω]× Rᵀ, [ω]× Rᵀ p_e − v; 0 0] = −[ω]× T_e⁻¹[:3] − [0, v] and
+    (v, ω) = J q̇ (local frame).
     """
     Ti = inverse_pose(T_e)
     twist = J @ qd
-    v, w = twist[:3], twist[3:]
     dTi = np.zeros((4, 4))
-    W = skew(w)
-    dTi[:3, :3] = -W @ Ti[:3, :3]
-    dTi[:3, 3] = -W @ Ti[:3, 3] - v
-    return -np.outer(yd, camera.m3) @ Ti + image_row_matrix(camera, y) @ dTi
+    dTi[:3] = skew(-twist[3:]) @ Ti[:3]
+    dTi[:3, 3] -= twist[:3]
+    return image_row_matrix(camera, y) @ dTi - np.asarray(yd, dtype=float)[:, None] * (
+        camera.m3 @ Ti
+    )
 
 
 def damped_pinv(A: np.ndarray, damping: float) -> np.ndarray:
-    """Aᵀ (A Aᵀ + μ² I)⁻¹ (A is k × m with k ≤ m): the right pseudo-inverse, damped by μ."""
+    """Aᵀ (A Aᵀ + μ² I)⁻¹ (A is k × m with k ≤ m): the right pseudo-inverse, damped by μ.
+
+    For k = 2 (the image task, three times a control step) the inverse is the adjugate over
+    the determinant, a fraction of numpy's general inverse's cost at this size.
+    """
     AAt = A @ A.T
-    return A.T @ np.linalg.inv(AAt + damping**2 * np.eye(AAt.shape[0]))
+    k = AAt.shape[0]
+    if k != 2:
+        AAt.flat[:: k + 1] += damping**2  # + μ² I
+        return A.T @ np.linalg.inv(AAt)
+    (a, b), (c, d) = AAt.tolist()
+    mu2 = damping**2
+    a, d = a + mu2, d + mu2
+    det = a * d - b * c
+    return A.T @ np.array([[d / det, -b / det], [-c / det, a / det]])

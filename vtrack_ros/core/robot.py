@@ -4,9 +4,25 @@ Joint vectors are in the model's joint order (``RobotModel.joint_names``); nodes
 The dynamic parameters φ are, in this order:
   10 per body (pinocchio's ``Inertia.toDynamicParameters``: m, m·c (3), inertia about the body
   origin Ixx Ixy Iyy Ixz Iyz Izz), then the motor armature (reflected rotor inertia) per joint,
-  then the viscous friction per joint. Armature comes from a URDF ``<transmission>`` whose
-  actuator gives ``mechanicalReduction`` N and ``rotorInertia`` J_r (armature = J_r N²), or
-  from ``armature=``; friction from ``<dynamics damping>``.
+  then the viscous friction per joint, then the Coulomb friction per joint. Armature comes
+  from a URDF ``<transmission>`` whose actuator gives ``mechanicalReduction`` N and
+  ``rotorInertia`` J_r (armature = J_r N²), or from ``armature=``; viscous friction from
+  ``<dynamics damping>``, Coulomb friction from ``coulomb=`` (0 by default).
+
+The Coulomb parameters depart from the paper, whose φ holds no dry friction: the regressor
+column of joint i is sat(q̇_r,i / ε) (the standard Slotine–Li extension with a smooth sign,
+ε = :data:`COULOMB_EPS`), so the adaptation (33) can learn the dry friction a real joint has
+and F φ̂ feeds it forward. The sign is of q̇_r, not of q̇: F stays a function of the reference
+only in that column, and near q̇_r = 0 the linear ramp keeps τ continuous (a pure sgn would
+chatter at 100 Hz). This is the model's friction only; a plant's dry friction is its own
+stick–slip model (:mod:`vtrack_ros.core.plant`), and :meth:`RobotModel.forward_dynamics`
+leaves Coulomb friction out.
+
+The URDF's ``<dynamics friction>`` (pinocchio's ``model.friction``) is not read: published
+descriptions carry placeholders there (the Unitree Z1: 1–2 N m per joint), and with such a
+φ_c(0) on joints of 0.00076 kg m² the ramp c/ε = 50–100 N m s/rad is a velocity gain no 100 Hz
+loop holds (measured: the Z1 lost the target after 1.84 s; with φ_c(0) = 0 it tracks, 0.48 px).
+Give ``coulomb=`` (or the node's ``phi0``) for an arm whose dry friction is known.
 """
 
 from __future__ import annotations
@@ -19,6 +35,11 @@ import numpy as np
 import pinocchio as pin
 
 INERTIA_NAMES = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
+# [rad/s] width of the smooth sign sat(q̇_r / ε) of the Coulomb columns: on the 4 cm, 0.3 Hz
+# circle the arm3dof's joints move at up to 0.105, 0.095, 0.055 rad/s (measured), so the full
+# Coulomb torque acts over most of a cycle, and the ramp is twice the 0.0096 rad/s step of a
+# velocity differentiated from a 16-bit encoder at 100 Hz (2π / 2^16 / 0.01 s)
+COULOMB_EPS = 0.02
 
 
 class ModelError(ValueError):
@@ -55,12 +76,14 @@ def _transmission_armature(xml: str, joint_names: list[str]) -> np.ndarray:
 class RobotModel:
     """A pinocchio model with the frame the camera is mounted on.
 
-    ``model.armature`` holds the motor armature, ``friction`` (n,) the viscous friction.
+    ``model.armature`` holds the motor armature, ``friction`` (n,) the viscous friction,
+    ``coulomb`` (n,) the Coulomb friction [N m] (default 0, module docstring).
     """
 
     model: pin.Model
     frame: str
     friction: np.ndarray
+    coulomb: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if not self.model.existFrame(self.frame):
@@ -71,6 +94,13 @@ class RobotModel:
         self.n = self.model.nv
         if self.model.nq != self.model.nv:
             raise ModelError("only revolute and prismatic joints are supported")
+        src = np.zeros(self.n) if self.coulomb is None else self.coulomb
+        self.coulomb = np.asarray(src, dtype=float).copy()
+        if self.coulomb.shape != (self.n,):
+            raise ModelError(f"coulomb: expected {self.n} values, got {self.coulomb.size}")
+        # (rows, columns) of the armature, viscous and Coulomb diagonals in the regressor
+        joint = np.arange(self.n)
+        self._diagonals = (np.tile(joint, 3), 10 * self.n + np.arange(3 * self.n))
 
     @classmethod
     def from_urdf(
@@ -80,8 +110,14 @@ class RobotModel:
         joints: list[str] | None = None,
         armature: np.ndarray | None = None,
         friction: np.ndarray | None = None,
+        locked: dict[str, float] | None = None,
+        coulomb: np.ndarray | None = None,
     ) -> RobotModel:
-        """Build from a URDF path or XML string; ``joints`` (a subset) locks the others at 0."""
+        """Build from a URDF path or XML string; ``joints`` (a subset) locks the others.
+
+        Locked joints stay at ``locked[name]``, by default at 0 clipped into their URDF limits
+        (a Panda's fingers: closed).
+        """
         xml = _urdf_text(urdf)
         try:
             model = pin.buildModelFromXML(xml)
@@ -94,13 +130,20 @@ class RobotModel:
                 raise ModelError(f"joint {unknown[0]!r} is not in the URDF; joints: {names}")
             lock = [model.getJointId(j) for j in names if j not in joints]
             if lock:
-                model = pin.buildReducedModel(model, lock, pin.neutral(model))
+                q_lock = np.clip(
+                    pin.neutral(model), model.lowerPositionLimit, model.upperPositionLimit
+                )
+                for name, value in (locked or {}).items():
+                    if name not in names or name in joints:
+                        raise ModelError(f"locked joint {name!r} is not a locked joint of the URDF")
+                    q_lock[model.joints[model.getJointId(name)].idx_q] = value
+                model = pin.buildReducedModel(model, lock, q_lock)
         names = list(model.names)[1:]
         model.armature = (
             _transmission_armature(xml, names) if armature is None else np.asarray(armature, float)
         )
         fric = model.damping.copy() if friction is None else np.asarray(friction, dtype=float)
-        return cls(model, frame, fric)
+        return cls(model, frame, fric, coulomb)
 
     @property
     def joint_names(self) -> list[str]:
@@ -114,28 +157,33 @@ class RobotModel:
 
     @property
     def n_phi(self) -> int:
-        return 10 * self.n + 2 * self.n
+        return 10 * self.n + 3 * self.n
 
     @property
     def phi_names(self) -> list[str]:
         names = [f"{j}.{p}" for j in self.joint_names for p in INERTIA_NAMES]
         names += [f"{j}.armature" for j in self.joint_names]
         names += [f"{j}.friction" for j in self.joint_names]
+        names += [f"{j}.coulomb" for j in self.joint_names]
         return names
 
     @property
     def phi(self) -> np.ndarray:
         """The URDF's dynamic parameters φ (n_phi,)."""
         inertias = [self.model.inertias[i].toDynamicParameters() for i in range(1, self.n + 1)]
-        return np.concatenate([*inertias, self.model.armature, self.friction])
+        return np.concatenate([*inertias, self.model.armature, self.friction, self.coulomb])
 
     def kinematics(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """T_e(q) (4, 4) in the base frame and the frame Jacobian J (6, n), LOCAL frame."""
-        pin.computeJointJacobians(self.model, self.data, q)
-        pin.updateFramePlacement(self.model, self.data, self.frame_id)
-        T = self.data.oMf[self.frame_id].homogeneous
-        J = pin.getFrameJacobian(self.model, self.data, self.frame_id, pin.LOCAL)
-        return T.copy(), J.copy()
+        """T_e(q) (4, 4) in the base frame and the frame Jacobian J (6, n), LOCAL frame.
+
+        T_e is read-only (a pose, not a buffer): :func:`jacobians.inverse_pose` keeps the
+        inverse of such a pose for the step's other matrices.
+        """
+        model, data, fid = self.model, self.data, self.frame_id
+        pin.computeJointJacobians(model, data, q)
+        T = pin.updateFramePlacement(model, data, fid).homogeneous  # a new array
+        T.flags.writeable = False
+        return T, pin.getFrameJacobian(model, data, fid, pin.LOCAL)
 
     def frame_pose(self, q: np.ndarray, frame: str) -> np.ndarray:
         """Pose (4, 4) of any frame of the model at q."""
@@ -145,28 +193,35 @@ class RobotModel:
         return self.data.oMf[self.model.getFrameId(frame)].homogeneous.copy()
 
     def _Y0(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
-        """RNEA regressor (n, 10 n) without armature: Y0 φ_I = RNEA(q, v, a)."""
-        return pin.computeJointTorqueRegressor(self.model, self.data, q, v, a).copy()
+        """RNEA regressor (n, 10 n) without armature: Y0 φ_I = RNEA(q, v, a) (a new array)."""
+        return pin.computeJointTorqueRegressor(self.model, self.data, q, v, a)
 
     def regressor(
         self, q: np.ndarray, qd: np.ndarray, qd_r: np.ndarray, qdd_r: np.ndarray
     ) -> np.ndarray:
-        """Slotine–Li regressor F (n, n_phi) with F φ = H q̈_r + C(q, q̇) q̇_r + g + b q̇_r (11).
+        """Slotine–Li regressor F (n, n_phi) with
+        F φ = H q̈_r + C(q, q̇) q̇_r + g + b q̇_r + f_c sat(q̇_r / ε) (11), the last term an
+        addition to the paper (module docstring).
 
         C is the Christoffel Coriolis matrix, obtained by polarising the bilinear velocity term:
         F = Y0(q, 0, q̈_r) + ¼ [Y0(q, q̇ + q̇_r, 0) − Y0(q, q̇ − q̇_r, 0)], plus the armature
-        columns diag(q̈_r) and the friction columns diag(q̇_r).
+        columns diag(q̈_r), the viscous friction columns diag(q̇_r) and the Coulomb columns
+        diag(sat(q̇_r / ε)), sat(x) = clip(x, −1, 1).
         """
-        zero = np.zeros(self.n)
-        Yi = self._Y0(q, zero, qdd_r) + 0.25 * (
+        n = self.n
+        zero = np.zeros(n)
+        F = np.zeros((n, self.n_phi))
+        F[:, : 10 * n] = self._Y0(q, zero, qdd_r) + 0.25 * (
             self._Y0(q, qd + qd_r, zero) - self._Y0(q, qd - qd_r, zero)
         )
-        return np.hstack([Yi, np.diag(qdd_r), np.diag(qd_r)])
+        sign = np.minimum(np.maximum(qd_r / COULOMB_EPS, -1.0), 1.0)
+        F[self._diagonals] = np.concatenate((qdd_r, qd_r, sign))
+        return F
 
     def gravity_regressor(self, q: np.ndarray) -> np.ndarray:
         """F(q, 0, 0, 0) (n, n_phi): F φ = g(q)."""
         zero = np.zeros(self.n)
-        return np.hstack([self._Y0(q, zero, zero), np.zeros((self.n, 2 * self.n))])
+        return np.hstack([self._Y0(q, zero, zero), np.zeros((self.n, 3 * self.n))])
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """H(q) (n, n) including armature."""
@@ -182,5 +237,13 @@ class RobotModel:
         return pin.computeGeneralizedGravity(self.model, self.data, q).copy()
 
     def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """q̈ (n,) of H q̈ + C q̇ + g + b q̇ = τ (armature in H, viscous friction b)."""
-        return pin.aba(self.model, self.data, q, qd, tau - self.friction * qd).copy()
+        """q̈ (n,) of H q̈ + C q̇ + g + b q̇ = τ with the URDF's parameters (armature in H,
+        viscous friction b).
+
+        Coulomb friction is left out, also the model's own: a plant's dry friction is
+        :class:`~vtrack_ros.core.plant.Plant`'s stick–slip model, which calls this; the
+        controller's prediction over the actuation delay integrates this too. (Measured on
+        d2c1d55: a prediction with φ̂ and its Coulomb term, Coulomb scale floor 0.1, tracks
+        issue 13's friction cell at 1.11–1.17 px over 5 seeds, but 20 ms of actuation delay
+        then diverges, 154–180 px; so it is not used.)"""
+        return pin.aba(self.model, self.data, q, qd, tau - self.friction * qd)  # a new array

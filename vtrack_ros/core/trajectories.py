@@ -44,12 +44,16 @@ class Trajectory:
     _csv: np.ndarray | None = field(default=None, repr=False)  # (N, 4): t, x, y, z
     _random: np.ndarray | None = field(default=None, repr=False)  # (K, 3, 3): freq, amp, phase
 
+    def __post_init__(self) -> None:
+        # the spec's centre (3,), plane axes (3,) each and rate [rad/s], converted once
+        s = self.spec
+        self._center = np.asarray(s.center, dtype=float)
+        self._e1, self._e2 = (np.asarray(a, dtype=float) for a in s.plane)
+        self._w = 2.0 * math.pi * s.frequency
+
     def position(self, t: float) -> np.ndarray:
         """Target position (3,) in the base frame at time ``t`` [s]."""
-        s = self.spec
-        c = np.asarray(s.center, dtype=float)
-        e1, e2 = (np.asarray(a, dtype=float) for a in s.plane)
-        w = 2.0 * math.pi * s.frequency
+        s, c, e1, e2, w = self.spec, self._center, self._e1, self._e2, self._w
         if self._csv is not None:
             p = np.array([np.interp(t, self._csv[:, 0], self._csv[:, i]) for i in (1, 2, 3)])
             return c + p if s.relative else p

@@ -24,7 +24,6 @@ from __future__ import annotations
 import statistics
 import sys
 import time
-from dataclasses import fields
 from typing import Any
 
 import numpy as np
@@ -34,13 +33,13 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from visualization_msgs.msg import MarkerArray
 
 from vtrack_ros import topics
 from vtrack_ros.core.camera import Camera, intrinsic_matrix
 from vtrack_ros.core.controller import StepResult, TrackingController
-from vtrack_ros.core.estimators import RATE_ESTIMATORS, FeatureRates
-from vtrack_ros.core.gains import CONTROLLER_TYPES, ControllerOptions, GainError, Gains
-from vtrack_ros.core.robot import ModelError, RobotModel
+from vtrack_ros.core.estimators import FeatureRates
+from vtrack_ros.core.gains import ControllerOptions, Gains
 from vtrack_ros.core.supervisor import (
     Inputs,
     Limits,
@@ -51,134 +50,15 @@ from vtrack_ros.core.supervisor import (
     joint_sample,
     result_problem,
 )
-from vtrack_ros.nodes.params import Param, ParameterError, declare, watch
+from vtrack_ros.nodes import markers
+from vtrack_ros.nodes.controller_params import LIMITS, PARAMS, gains_from, hand_eye, load_robot
+from vtrack_ros.nodes.params import ParameterError, declare, watch
 from vtrack_ros.nodes.runtime import ERROR, OK, WARN, diagnostic, run, seconds
-from vtrack_ros.paths import config_path
 
 THROTTLE = 2.0  # s between repeated warnings
-G = Gains()  # defaults of the gains
-GAIN_NAMES = tuple(f.name for f in fields(Gains))
-STRUCTURE = dict(read_only=True)  # fixed at start: changing them needs a new node
-LIMITS = ("feature_timeout", "joint_state_timeout", "stamp_tolerance", "fault_retry")
-
-PARAMS = (
-    Param("controller_type", "paper", "the paper's controller or a baseline",
-          choices=CONTROLLER_TYPES, **STRUCTURE),
-    Param("rate_hz", 100.0, "control rate (timer mode) [Hz]", min=1.0, max=10000.0, **STRUCTURE),
-    Param("joints", ["joint1", "joint2", "joint3"],
-          "controlled joints, the order of the published efforts; [] = all of the URDF",
-          **STRUCTURE),
-    Param("robot_description", "", "URDF XML (takes precedence over urdf_path)", **STRUCTURE),
-    Param("urdf_path", "", "URDF file; empty: the package's config/arm3dof.urdf", **STRUCTURE),
-    Param("camera_frame", "camera_optical_frame", "URDF frame the camera is mounted on",
-          **STRUCTURE),
-    Param("hand_eye", [], "camera pose in camera_frame, 4x4 row-major (16); [] = identity",
-          lengths=(0, 16), **STRUCTURE),
-    Param("base_frame", "", "frame_id of object_estimate; empty: the URDF's root link",
-          **STRUCTURE),
-    Param("use_camera_info", True, "take intrinsics and image size from camera_info",
-          **STRUCTURE),
-    Param("intrinsics", [], "fx, fy, cx, cy [px] overriding camera_info; [] = camera_info",
-          lengths=(0, 4), **STRUCTURE),
-    Param("image_size", [], "width, height [px] overriding camera_info; [] = camera_info",
-          lengths=(0, 2), min=1.0, **STRUCTURE),
-    Param("y_d", [], "desired image position u, v [px]; [] = the principal point",
-          lengths=(0, 2)),
-    Param("phi0", [], "initial φ̂ in the model's order (10 per body, armature, friction "
-          "per joint); [] = the URDF's", **STRUCTURE),
-    Param("phi0_scale", 1.0, "factor on the initial φ̂", min=0.0, exclusive_min=True,
-          **STRUCTURE),
-    Param("x_hat0", [], "initial x̂ in the base frame [m]; [] = on the first measured ray at "
-          "nominal_depth", lengths=(0, 3), **STRUCTURE),
-    Param("torque_limit", [], "|τ| limit per joint in joints order [N m]; [] = the URDF's",
-          min=0.0, exclusive_min=True, **STRUCTURE),
-    Param("lam", G.lam, "λ of s_y = ẏ + λ Δy [1/s], per image axis", min=0.0,
-          exclusive_min=True, per_axis=2),
-    Param("K1", G.K1, "joint gain on s_q [N m s/rad], per joint", min=0.0, exclusive_min=True,
-          per_axis=0),
-    Param("K2", G.K2, "image gain on D̂ᵀ ẑ s_y, per image axis", min=0.0, per_axis=2),
-    Param("K3", G.K3, "gain of sgn(s_q) [N m], per joint", min=0.0, per_axis=0),
-    Param("boundary", G.boundary, "boundary layer of sgn(s_q) [rad/s]; 0 = sgn", min=0.0),
-    Param("K4", G.K4, "observer gain [1/s], per image axis", min=0.0, exclusive_min=True,
-          per_axis=2),
-    Param("adapt_gain", G.adapt_gain, "adaptation gain γ: K5⁻¹ = γ diag(scale²); 0 = none",
-          min=0.0),
-    Param("accel_weight", G.accel_weight, "weight of the estimated-acceleration part of q̈_r",
-          min=0.0, max=1.0),
-    Param("pinv_damping", G.pinv_damping, "damping μ of the pseudo-inverse of D̂ [px m/rad]",
-          min=0.0, exclusive_min=True),
-    Param("phi_bound", G.phi_bound, "|φ̂ − φ̂(0)| ≤ phi_bound · scale; 0 = unbounded", min=0.0),
-    Param("ibvs_kv", G.ibvs_kv, "kinematic_ibvs: velocity loop gain [1/s]", min=0.0,
-          exclusive_min=True),
-    Param("nominal_depth", G.nominal_depth, "depth of the initial x̂ on the first ray [m]",
-          min=0.0, exclusive_min=True),
-    Param("rate_estimator", "ego_motion", "how ẏ, ÿ are estimated", choices=RATE_ESTIMATORS,
-          **STRUCTURE),
-    Param("rate_window", 0.1, "window of the rate fit [s]", min=0.0, exclusive_min=True,
-          max=10.0, **STRUCTURE),
-    Param("rate_degree", 2, "degree of the rate fit", min=1, max=2, **STRUCTURE),
-    Param("max_image_accel", 5000.0, "bound on |ÿ| of the rate fit [px/s²]; 0 = none",
-          min=0.0, **STRUCTURE),
-    Param("feature_timeout", 0.2, "hold when the newest feature is older [s]", min=0.0,
-          exclusive_min=True),
-    Param("joint_state_timeout", 0.1, "hold when the newest joint state is older [s]",
-          min=0.0, exclusive_min=True),
-    Param("stamp_tolerance", 0.05, "how far a feature stamp may be ahead of the clock [s]",
-          min=0.0),
-    Param("fault_retry", 1.0, "s in fault before tracking is tried again; 0 = stay", min=0.0),
-    Param("hold_damping", 0.2, "joint damping of the hold torque [N m s/rad]", min=0.0),
-    Param("hold_stiffness", 0.0, "hold: stiffness toward the joint position at which hold began "
-          "[N m/rad]; 0 = gravity compensation and damping only", min=0.0),
-    Param("publish_ros2_control", False, "also publish /effort_controller/commands",
-          **STRUCTURE),
-    Param("sync_inputs", False, "step on each joint state (bridge lockstep) instead of a timer",
-          **STRUCTURE),
-    Param("sync_wait", 0.05, "sync: wall s to wait for the feature of a joint state's stamp",
-          min=0.0, exclusive_min=True, max=10.0, **STRUCTURE),
-    Param("stall_timeout", 1.0, "sync: wall s without a joint state before hold and a report "
-          "(the sim clock stands still when the bridge is gone)", min=0.0, exclusive_min=True,
-          **STRUCTURE),
-    Param("diagnostics_period", 1.0, "period of /diagnostics [s]", min=0.01, max=3600.0,
-          **STRUCTURE),
-)  # fmt: skip
-
-
-def load_robot(p: dict[str, Any]) -> RobotModel:
-    """The controller's robot model; raises ParameterError naming the parameter at fault."""
-    source = "robot_description" if p["robot_description"] else "urdf_path"
-    try:
-        urdf = p["robot_description"] or p["urdf_path"] or str(config_path("arm3dof.urdf"))
-        joints = p["joints"] or None
-        if joints and len(set(joints)) != len(joints):
-            raise ParameterError(f"parameter 'joints': a joint is named twice in {joints}")
-        return RobotModel.from_urdf(urdf, p["camera_frame"], joints)
-    except (ModelError, FileNotFoundError) as exc:
-        text = str(exc)
-        name = {"frame": "camera_frame", "joint": "joints"}.get(text.split(" ")[0], source)
-        raise ParameterError(f"parameter '{name}': {text}") from None
-
-
-def gains_from(p: dict[str, Any], n: int, base: Gains = G) -> Gains:
-    """Gains from parameter values (only those named in ``p`` change ``base``)."""
-    changes = {k: v for k, v in p.items() if k in GAIN_NAMES}
-    for name, value in changes.items():
-        try:
-            base.with_values(**{name: value}).validated(n)
-        except GainError as exc:
-            raise ParameterError(f"parameter '{name}': {exc}") from None
-    try:
-        return base.with_values(**changes).validated(n)
-    except GainError as exc:
-        raise ParameterError(f"parameters {sorted(changes)}: {exc}") from None
-
-
-def hand_eye(p: dict[str, Any]) -> np.ndarray:
-    """T_ec (4, 4) from the row-major parameter (identity when empty), checked."""
-    T = np.asarray(p["hand_eye"], dtype=float).reshape(4, 4) if p["hand_eye"] else np.eye(4)
-    try:
-        return Camera.from_intrinsics(1.0, 1.0, 0.0, 0.0, T_ec=T).T_ec
-    except ValueError as exc:
-        raise ParameterError(f"parameter 'hand_eye': {exc}") from None
+FIRST_WAIT = 10  # sync: the first step waits up to this many sync_wait for its inputs
+BACKLOG = 1.5  # sync: periods a joint state's stamp may be behind the clock before it is skipped
+CLOCK_LAG = 5.0  # s: joint states stamped further ahead of the node clock are on another clock
 
 
 class ControllerNode(Node):
@@ -192,7 +72,7 @@ class ControllerNode(Node):
         n = self.robot.n
         self._joints = p["joints"] or self.robot.joint_names
         self._out = [self.robot.joint_names.index(j) for j in self._joints]  # model -> joints
-        self._gains = gains_from(p, n, Gains())
+        self._gains = gains_from(p, n, Gains(), self._out)  # prediction: the parameter's
         self._options = ControllerOptions(p["controller_type"], self._torque_limit(p))
         self._phi0 = self._initial_phi(p)
         self._T_ec = hand_eye(p)
@@ -219,9 +99,19 @@ class ControllerNode(Node):
         self._hold_q: np.ndarray | None = None  # joint position at which hold / fault began
         self.counts = dict.fromkeys(
             ("steps", "hold_steps", "saturated", "overruns", "late_periods",
-             "dropped_joint_states", "dropped_features", "dropped_camera_info", "faults"), 0,
+             "dropped_joint_states", "dropped_features", "dropped_camera_info", "faults",
+             "skipped_joint_states"), 0,
         )  # fmt: skip
         self._compute: list[float] = []
+        self._horizons: list[float] = []  # measured predictions since the last report [s]
+        self._at_limit: list[str] = []  # joints held at a position limit in the last step
+        # the last event and its stamp [s], repeated in every report: an event message
+        # published before a late subscriber (a restarted process, a recorder) matched is lost
+        self._last_event: tuple[str, str] | None = None
+        self._published = 0  # commands published (state topics every state_decimation-th)
+        self._first_waits = 0  # sync_wait expiries while no feature or camera came yet
+        self._due = False  # timer: the period's step waits for its joint state
+        self._gains_logged = False
 
         self._pub_effort = self.create_publisher(JointState, topics.EFFORT_COMMAND, 10)
         self._pub_array = (
@@ -237,15 +127,26 @@ class ControllerNode(Node):
         self._pub_object = pub(PointStamped, topics.OBJECT_ESTIMATE, 10)
         self._pub_phi = pub(Float64MultiArray, topics.PHI_HAT, 10)
         self._pub_diag = pub(DiagnosticArray, topics.DIAGNOSTICS, 10)
+        self._pub_markers = pub(MarkerArray, markers.TOPIC, 10) if p["publish_markers"] else None
+        self._truth: np.ndarray | None = None  # (3,) base frame, from a simulator
+        if self._pub_markers is not None:
+            self.create_subscription(PointStamped, topics.GROUND_TRUTH, self._on_truth, 10)
         self.create_subscription(JointState, topics.JOINT_STATES, self._on_joint_state, 10)
-        self.create_subscription(PointStamped, topics.FEATURE, self._on_feature, 10)
-        self.create_subscription(CameraInfo, topics.CAMERA_INFO, self._on_camera_info, 10)
+        self._feature_sub = self.create_subscription(
+            PointStamped, topics.FEATURE, self._on_feature, 10
+        )
+        self._info_sub = None  # camera_info, until the camera model is known
+        if not self.camera_ready:
+            self._info_sub = self.create_subscription(
+                CameraInfo, topics.CAMERA_INFO, self._on_camera_info, 10
+            )
         self.create_timer(self._period, self._on_timer)
         steady = Clock(clock_type=ClockType.STEADY_TIME)  # goes on while sim time stands still
         self.create_timer(p["diagnostics_period"], self._report, clock=steady)
         if self._sync:
             self.create_timer(p["stall_timeout"] / 4, self._on_stall_check, clock=steady)
-        self._sync_timer = self.create_timer(p["sync_wait"], self._on_sync_wait, clock=steady)
+        wait = p["sync_wait"] or 1.0  # (never started with sync_wait 0)
+        self._sync_timer = self.create_timer(wait, self._on_sync_wait, clock=steady)
         self._sync_timer.cancel()
         watch(self, PARAMS, self._on_change)
         trigger = "each joint state" if self._sync else f"{p['rate_hz']:g} Hz timer"
@@ -299,10 +200,30 @@ class ControllerNode(Node):
             return None
         return Camera.from_intrinsics(*fx_fy_cx_cy, *wh, T_ec=self._T_ec)  # ValueError: bad k
 
+    def _posture(self) -> np.ndarray | None:
+        """q_posture in the model's order, or None (the core takes the first measured q)."""
+        given = self._p["q_posture"]
+        if not given:
+            return None
+        if len(given) != self.robot.n:
+            raise ParameterError(
+                f"parameter 'q_posture': {len(given)} values for {self.robot.n} joints "
+                f"{self._joints}"
+            )
+        q = np.empty(self.robot.n)
+        q[self._out] = given
+        return q
+
     def _make_controller(self, camera: Camera) -> TrackingController:
         y_d = np.asarray(self._p["y_d"], dtype=float) if self._p["y_d"] else None
         controller = TrackingController(
-            self.robot, camera, self._gains, self._options, self._phi0, y_d
+            self.robot,
+            camera,
+            self._gains,
+            self._options,
+            self._phi0,
+            y_d,
+            self._posture(),
         )
         if self._p["x_hat0"]:
             controller.reset(np.asarray(self._p["x_hat0"], dtype=float))
@@ -311,7 +232,12 @@ class ControllerNode(Node):
     # --- inputs -----------------------------------------------------------------------------
 
     def _now(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
+        """The node clock, or the newest joint state's stamp when that is ahead of it by less
+        than CLOCK_LAG: a realtime node whose /clock lags (rclpy's best-effort, depth-1 /clock
+        subscription fell 0.1-1.2 s behind the joint states on a loaded machine; fresh
+        features were then dropped as "stamped in the future" and the loop diverged)."""
+        now = self.get_clock().now().nanoseconds * 1e-9
+        return self._joint_stamp if 0.0 < self._joint_stamp - now <= CLOCK_LAG else now
 
     def _drop(self, kind: str, reason: str) -> None:
         self.counts[f"dropped_{kind}"] += 1
@@ -322,15 +248,27 @@ class ControllerNode(Node):
         if isinstance(sample, str):
             self._drop("joint_states", sample)
             return
-        self._joint = (*sample, self._now())
         self._joint_stamp = seconds(msg.header.stamp)
+        self._joint = (*sample, self._now())
         self._joint_wall = time.monotonic()
         self._stalled = False
-        if not self._sync:
+        behind = self._now() - self._joint_stamp
+        if BACKLOG * self._period < behind <= self.supervisor.limits.joint_state_timeout:
+            # the clock is ahead: a newer joint state is queued behind this one (the node
+            # fell behind, descheduled on a loaded machine); step on that one, not on each
+            # (timer mode too: after a 0.3 s stall it stepped on each of the ten queued ones)
+            self.counts["skipped_joint_states"] += 1
             return
-        t = seconds(msg.header.stamp)
-        self._pending = (t, msg.header.stamp)
-        if self._seen >= t:
+        if not self._sync:
+            if self._due:  # the timer ticked before this joint state came
+                self._on_timer()
+            return
+        late = self._pending is not None
+        self._pending = (self._joint_stamp, msg.header.stamp)
+        if late or self._sync_ready():
+            # late: the previous joint state never got its feature (realtime). This one is
+            # answered at once, with its own stamp and data (the older one is superseded),
+            # so that joint states every period cannot keep postponing the sync_wait timer
             self._answer_pending()
         else:
             self._sync_timer.reset()
@@ -352,9 +290,11 @@ class ControllerNode(Node):
         # sync: the feature of the pending joint state's stamp (even a bad one) is in
         if t <= self._now() + self.supervisor.limits.stamp_tolerance:
             self._seen = max(self._seen, t)
-        pending = self._pending
-        if pending is not None and self._seen >= pending[0]:
+        if self._sync_ready():
             self._answer_pending()
+
+    def _on_truth(self, msg: PointStamped) -> None:
+        self._truth = np.array([msg.point.x, msg.point.y, msg.point.z])
 
     def _on_camera_info(self, msg: CameraInfo) -> None:
         if self.camera_ready:
@@ -370,16 +310,21 @@ class ControllerNode(Node):
             return
         self.controller = self._make_controller(camera)
         self.camera_ready = True
+        # the model is fixed from now on: no more camera_info (100 Hz from the bridge, each
+        # deserialised for nothing, CPU a loaded machine takes from the control loop)
+        self.destroy_subscription(self._info_sub)
         latest = self.rates.latest
         self._outside = latest is not None and not camera.in_image(latest[1])
         self.get_logger().info(
             f"camera from camera_info: K {np.round(camera.K[:2].ravel(), 2).tolist()}, "
             f"{camera.width}x{camera.height}, y_d {self.controller.y_d.tolist()}"
         )
+        if self._sync_ready():
+            self._answer_pending()
 
     def _on_change(self, changed: dict[str, Any]) -> str | None:
         try:
-            gains = gains_from(changed, self.robot.n, self.controller.gains)
+            gains = gains_from(changed, self.robot.n, self.controller.gains, self._out)
         except ParameterError as exc:
             return str(exc)
         self._p = {**self._p, **changed}
@@ -397,14 +342,24 @@ class ControllerNode(Node):
     # --- triggers ---------------------------------------------------------------------------
 
     def _on_timer(self) -> None:
-        """Timer mode: one period. Sync mode: a watchdog, hold commands once joint states stop
-        (a fresh joint state is answered by its own step, with its stamp)."""
+        """Timer mode: one period, on the newest joint state; when that was stepped on
+        already, on the next one as soon as it comes (a second step on one sample integrated
+        x̂ and φ̂ over a period twice; skipping it held the command two periods: on sim time
+        the timer ticks with /clock, just before the period's joint state). Sync mode: a
+        watchdog, hold commands once joint states stop (a fresh joint state is answered by
+        its own step, with its stamp)."""
         now = self._now()
         joint_stale = self._joint is not None and (
             now - self._joint[2] > self.supervisor.limits.joint_state_timeout
         )
-        if not self._sync or joint_stale:
-            self._control(self._sample_time(now), self.get_clock().now().to_msg())
+        if self._sync and not joint_stale:
+            return
+        t = self._sample_time(now)
+        if not joint_stale and t == self._last_t:
+            self._due = True  # stepped on already: step on the next joint state when it comes
+            return
+        self._due = False
+        self._control(t, self.get_clock().now().to_msg())
 
     def _sample_time(self, now: float) -> float:
         """Timer mode: the time the step is for. The fresh joint state's stamp, so that q, q̇
@@ -434,7 +389,22 @@ class ControllerNode(Node):
         tau = self._hold(q, np.zeros_like(q))
         self._publish(now, self.get_clock().now().to_msg(), tau, None, 0.0, now)
 
+    def _sync_ready(self) -> bool:
+        """Sync: the pending joint state has its feature and the camera model is known (the
+        bridge's first camera_info may be taken after the first joint state and feature);
+        otherwise the step waits, at most sync_wait. With sync_wait 0 it never waits."""
+        pending = self._pending
+        if pending is None:
+            return False
+        return self._p["sync_wait"] == 0 or (self._seen >= pending[0] and self.camera_ready)
+
     def _on_sync_wait(self) -> None:
+        """sync_wait is over. Before the first feature and camera model ever came (the vision
+        node's first frame takes longest) the first step waits up to FIRST_WAIT sync_waits."""
+        self._first_waits += 1
+        first = self._seen == -np.inf or not self.camera_ready
+        if first and self._pending is not None and self._first_waits < FIRST_WAIT:
+            return  # the timer fires again after another sync_wait
         self._sync_timer.cancel()
         if self._pending is not None:
             self._answer_pending()
@@ -447,9 +417,22 @@ class ControllerNode(Node):
 
     # --- one period -------------------------------------------------------------------------
 
+    def _take_features(self) -> None:
+        """Take every feature still queued before a step. The executor runs one callback per
+        subscription and pass: a node that fell behind (start-up, a loaded machine) stepped
+        with a backlog of features, on one 0.1 s old while newer ones waited."""
+        sub = self._feature_sub
+        while True:
+            with sub.handle:  # as rclpy's executor takes a message
+                taken = sub.handle.take_message(PointStamped, False)
+            if taken is None:
+                return
+            self._on_feature(taken[0])
+
     def _control(self, t: float, stamp: Any) -> None:
         """Command for sample time ``t`` [s] (the clock, or the joint state's stamp in sync)."""
         start = time.perf_counter()
+        self._take_features()
         now = self._now()
         if self._last_t is not None and t < self._last_t - 1.0:
             self.get_logger().warning(f"time went back from {self._last_t:.3f} to {t:.3f} s")
@@ -482,16 +465,22 @@ class ControllerNode(Node):
 
     def _track(self, t: float, q: np.ndarray, qd: np.ndarray, now: float) -> StepResult | None:
         last = self._last_track_t
-        dt = t - last if last is not None and 0 < t - last <= 5 * self._period else self._period
+        # the true elapsed time (after a stall too); the core caps and sub-steps it
+        dt = t - last if last is not None and t > last else self._period
         controller = self.controller
         try:
             y, yd, ydd, qdd = self.rates.at(t, qd, lambda y: controller.image_jacobian(q, y))
-            result = controller.step(q, qd, y, yd, dt, qdd=qdd, ydd=ydd)
+            h = self._horizon()
+            result = controller.step(q, qd, y, yd, dt, qdd=qdd, ydd=ydd, horizon=h)
             problem = result_problem(result)
         except (FloatingPointError, ValueError, np.linalg.LinAlgError) as exc:
             problem = f"controller step failed: {exc}"
         if problem is None:
             self._last_track_t = t
+            self._note_limits(result)
+            if not self._gains_logged:
+                self._gains_logged = True
+                self.get_logger().info(f"gains at the posture: {controller.gain_summary()}")
             return result
         self.counts["faults"] += 1
         if not np.all(np.isfinite(controller.phi_hat)):
@@ -499,6 +488,34 @@ class ControllerNode(Node):
         controller.reset(np.asarray(self._p["x_hat0"], dtype=float) if self._p["x_hat0"] else None)
         self._on_transition(self.supervisor.fail(now, problem))
         return None
+
+    def _horizon(self) -> float | None:
+        """``prediction_measured``: how far ahead the command acts, ``prediction`` plus the
+        joint state's age now (at most ``max_prediction``); else None (the core predicts its
+        constant ``prediction``). The age: the wall time since it arrived (a command acts
+        when it reaches a bridge or driver on its own clock), or, when the clock has gone on
+        since its stamp (the node took it late), the clock's time since the stamp if larger."""
+        if not self._p["prediction_measured"]:
+            return None
+        age = time.monotonic() - self._joint_wall
+        behind = self._now() - self._joint_stamp
+        if behind <= self.supervisor.limits.joint_state_timeout:  # the stamp is on this clock
+            age = max(age, behind)
+        h = min(self.controller.gains.prediction + age, self._p["max_prediction"])
+        self._horizons.append(h)
+        return h
+
+    def _note_limits(self, result: StepResult) -> None:
+        """Joints held at a position limit: a warning when the set changes, WARN in
+        /diagnostics while it is not empty."""
+        at = [self.robot.joint_names[i] for i in np.flatnonzero(result.at_limit)]
+        if at != self._at_limit:
+            if at:
+                self.get_logger().warning(f"joints held at a position limit: {at}")
+            else:
+                self.get_logger().info("no joint at a position limit any more")
+            self._at_limit = at
+            self._report(event=f"joints at a position limit: {at}")
 
     def _hold(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         try:
@@ -552,6 +569,11 @@ class ControllerNode(Node):
         self.counts["overruns"] += compute > self._period
         self.counts["late_periods"] += bool(period > 1.5 * self._period)
         self._compute.append(compute)
+        self._published += 1
+        if (self._published - 1) % self._p["state_decimation"]:
+            if result is not None:
+                self.counts["saturated"] += result.saturated
+            return
         latest = self.rates.latest
         age = np.nan if latest is None else now - latest[0]
         vec = self._pub_vec
@@ -569,14 +591,33 @@ class ControllerNode(Node):
         x = PointStamped(point=Point(x=result.x_hat[0], y=result.x_hat[1], z=result.x_hat[2]))
         x.header.stamp, x.header.frame_id = stamp, self._base_frame
         self._pub_object.publish(x)
+        if self._pub_markers is not None and self._joint is not None:
+            self._publish_markers(stamp, self._joint[0], result)
+
+    def _publish_markers(self, stamp: Any, q: np.ndarray, result: StepResult) -> None:
+        """x̂, the true target (if known) and the line of sight through this step's feature."""
+        cam = self.controller.camera
+        T_e, _ = self.robot.kinematics(q)
+        K = cam.K
+        y = result.dy + self.controller.y_d
+        ray = markers.feature_ray(T_e @ cam.T_ec, (K[0, 0], K[1, 1], K[0, 2], K[1, 2]), y)
+        self._pub_markers.publish(
+            markers.tracking_markers(
+                self._base_frame, stamp, result.x_hat, self._truth, ray,
+                ray_length=2.0 * result.z_hat,
+            )
+        )  # fmt: skip
 
     def _report(self, event: str | None = None) -> None:
-        """/diagnostics: state, counts, compute time since the last report; also on events."""
+        """/diagnostics: state, counts, compute time since the last report; also on events.
+        Every report repeats the last event (``last_event``, ``last_event_stamp`` [s])."""
         state = self.supervisor.state
         level = {State.TRACKING: OK, State.FAULT: ERROR}.get(state, WARN)
-        compute = self._compute
+        if level == OK and self._at_limit:
+            level = WARN
+        compute, horizons = self._compute, self._horizons
         if event is None:
-            self._compute = []
+            self._compute, self._horizons = [], []
         values: dict[str, object] = {
             "state": state.value,
             "reason": self.supervisor.reason,
@@ -584,11 +625,22 @@ class ControllerNode(Node):
             **self.counts,
             "compute_median_ms": f"{1e3 * statistics.median(compute):.3f}" if compute else "nan",
             "compute_max_ms": f"{1e3 * max(compute):.3f}" if compute else "nan",
+            "prediction_median_ms": f"{1e3 * statistics.median(horizons):.3f}"
+            if horizons
+            else f"{1e3 * self.controller.gains.prediction:.3f}",
+            "at_position_limit": ", ".join(self._at_limit),
         }
         if event is not None:
             values["event"] = event
-        self._pub_diag.publish(diagnostic(self, level, f"{state.value}: {self.supervisor.reason}",
-                                          values))  # fmt: skip
+            # the node's time as the supervisor sees it: a restarted node's /clock can still
+            # be 0 at its first transition (two controllers' starts then had one stamp)
+            self._last_event = (event, f"{self._now():.9f}")
+        if self._last_event is not None:
+            values["last_event"], values["last_event_stamp"] = self._last_event
+        message = f"{state.value}: {self.supervisor.reason}"
+        if self._at_limit:
+            message += f"; at a position limit: {', '.join(self._at_limit)}"
+        self._pub_diag.publish(diagnostic(self, level, message, values))
 
 
 def _vector(stamp: Any, x: float, y: float = 0.0, z: float = 0.0) -> Vector3Stamped:

@@ -117,7 +117,9 @@ class Param:
                     self._check_length(items)
                     return items
                 numbers = [self._number(v) for v in items]
-                if self.per_axis and len(numbers) != self.per_axis:
+                # a default of [] (e.g. a gain derived from the model) may be given empty
+                empty_ok = isinstance(d, list | tuple) and not d and not numbers
+                if self.per_axis and len(numbers) != self.per_axis and not empty_ok:
                     raise ValueError(f"got {len(numbers)} values, expected {self.per_axis}")
                 self._check_length(numbers)
                 return numbers

@@ -7,10 +7,13 @@ so Jazzy's ``ros2 bag info`` / ``ros2 bag play`` can read it.
 
 - Subscriptions are raw (serialized CDR bytes are written as received, never deserialized),
   reliable unless every publisher is best effort, with a deep queue (``queue_depth``). They
-  belong to a second node that is never spun: every ``drain_period`` s one timer takes all
-  queued messages (measured, 12 topics at 100 Hz: 4 % of a core, against 20 % with one
-  executor callback per message).
-- The package's topics (:data:`vtrack_ros.topics.TYPES`) are subscribed at start, before
+  belong to a second node, ``<name>_io``, that is never spun: every ``drain_period`` s one
+  timer takes all queued messages (measured, 12 topics at 100 Hz: 4 % of a core, against 20 %
+  with one executor callback per message). It ignores the process-wide arguments, so a
+  ``__node`` remap renames only the recorder; topic remaps are applied by the recorder's name
+  resolution, and the bag names a topic as the ``topics`` parameter does.
+- The package's topics (:data:`KNOWN_TYPES`: :data:`vtrack_ros.topics.TYPES` and the
+  controller's ``/vtrack/markers``) are subscribed at start, before
   their publishers exist, so their first messages are not lost to the recorder's discovery;
   other topics are found by polling the graph every ``poll_period`` s and subscribed once
   they have a publisher (whose type and QoS decide the subscription's). An early
@@ -66,11 +69,16 @@ from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 from rosbags.typesys import Stores, get_typestore
 
 from vtrack_ros import topics
+from vtrack_ros.nodes import markers
 from vtrack_ros.nodes.params import Param, ParameterError, declare
 from vtrack_ros.nodes.runtime import OK, WARN, diagnostic, run
 
+# the package's topics and the controller's RViz markers (not needed by the analysis)
+RECORDED = (*topics.RECORDED, markers.TOPIC)
+KNOWN_TYPES = {**topics.TYPES, markers.TOPIC: markers.TYPE}
+
 PARAMS = (
-    Param("topics", list(topics.RECORDED), "topics to record (each subscribed when it appears)"),
+    Param("topics", list(RECORDED), "topics to record (each subscribed when it appears)"),
     Param("output", "", "bag directory to create; empty: rosbag2_YYYY_MM_DD-HH_MM_SS"),
     Param("storage", "mcap", "rosbag2 storage plugin", choices=("mcap", "sqlite3")),
     Param("queue_depth", 10000, "subscription queue depth (keep last)", min=1, max=1_000_000),
@@ -179,17 +187,20 @@ class Recorder(Node):
         self.skipped: set[str] = set()
         self.topics: dict[str, Recorded] = {}
         self.last_drain = (time.time_ns(), self.get_clock().now().nanoseconds)  # (wall, node) ns
-        # holds the subscriptions; never spun, so no executor callback per message
+        # holds the subscriptions; never spun, so no executor callback per message. Without the
+        # process-wide arguments: a ``-r __node:=recorder`` (as ``ros2 launch`` gives) would
+        # name it ``recorder`` too; topic remaps reach it through resolve_topic_name instead.
         self.io = Node(
             f"{self.get_name()}_io",
             namespace=self.get_namespace(),
             context=self.context,
+            use_global_arguments=False,
             start_parameter_services=False,
             enable_rosout=False,
         )
         for topic in self.wanted:  # known types: subscribed before their publishers exist
-            if topic in topics.TYPES:
-                self.subscribe(topic, topics.TYPES[topic], [])
+            if topic in KNOWN_TYPES:
+                self.subscribe(topic, KNOWN_TYPES[topic], [])
         # wall-clock timers: discovery and disk writes go on while a sim-time clock stands still
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(self.p["drain_period"], self.drain, clock=steady)
@@ -239,7 +250,8 @@ class Recorder(Node):
             return
         offered = [p.qos_profile for p in publishers if p.topic_type == msgtype]
         qos = subscription_qos(offered, self.p["queue_depth"])
-        sub = self.io.create_subscription(cls, topic, lambda _: None, qos, raw=True)
+        name = self.resolve_topic_name(topic)  # with this node's remaps (the io node has none)
+        sub = self.io.create_subscription(cls, name, lambda _: None, qos, raw=True)
         self.topics[topic] = Recorded(msgtype, sub, qos, publishers)
 
     def connect(self, topic: str, rec: Recorded) -> Connection:

@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import faulthandler
+import gc
 import os
 import re
+import signal
 import sys
+import time
 from collections.abc import Callable, Mapping
 
 import rclpy
@@ -13,6 +17,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
+from rclpy.signals import uninstall_signal_handlers
 
 from vtrack_ros.nodes.params import ParameterError
 from vtrack_ros.paths import config_path
@@ -34,14 +39,64 @@ def use_default_dds_profile(environ: dict[str, str] | os._Environ = os.environ) 
     environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(config_path("fastdds.xml")))
 
 
+def freeze_startup_objects() -> int:
+    """Move every object alive now (modules, the node, its models) out of the cyclic garbage
+    collector's reach; returns how many. Later collections scan only what the spin allocates.
+
+    A node process holds hundreds of thousands of objects after start-up (rclpy, numpy,
+    pinocchio, pybullet); each full collection scanned them all. Measured over a 10 s
+    lockstep demo (1000 periods), GC time per process: bridge 350 -> 55 ms, recorder 233 ->
+    112 ms, vision 128 -> 21 ms, controller 129 -> 45 ms (issue 15), and no more 0.1 s pauses
+    in the middle of the lockstep chain.
+    """
+    gc.collect()
+    gc.freeze()
+    return gc.get_freeze_count()
+
+
+SIGNALS = (signal.SIGINT, signal.SIGTERM)
+# s a node's writers stay after the spin, before destroy_node: long enough for the reliable
+# writers' heartbeat (50 ms, config/fastdds.xml) to have a reader that missed the last samples
+# ask for them again
+LINGER = 0.15
+# s the shutdown after the spin may take (linger, destroy_node, rclpy shutdown; the recorder
+# finalises its bag in destroy_node) before the process dumps every thread's stack to stderr
+# and exits 1: a hung shutdown (once in CI: a vision node still there 10 s after SIGINT, with
+# nothing in its log) is then a logged failure with the place it hung, not a process left
+# behind. ``kill -USR1 PID`` dumps the stacks of a running node the same way.
+SHUTDOWN_LIMIT = 20.0
+
+
+def _no_keyboard_interrupt(signum: int, frame: object) -> None:
+    """Python-level SIGINT/SIGTERM handler under rclpy's: does nothing (see :func:`run`)."""
+
+
 def run(make_node: Callable[[], Node], argv: list[str] | None = None) -> int:
     """Init rclpy with ``argv`` (``--ros-args`` included), build the node and spin it.
 
     A :class:`ParameterError` at start-up prints one line naming the parameter and exits 2,
     as do arguments rcl refuses (a missing or unparsable ``--params-file``).
-    SIGINT/SIGTERM shut down cleanly (``destroy_node`` runs, so nodes can finalise files).
+    SIGINT/SIGTERM shut down cleanly: ``destroy_node`` runs, so nodes can finalise files, and
+    the exit status is 0. Once the spin has ended, further SIGINT/SIGTERM are ignored until
+    the process exits: shutdown is never cut short (a hung one needs SIGKILL). For a
+    process's main only.
+
+    Why: rclpy's handler (installed by ``rclpy.init``) shuts the context down, which ends the
+    spin, then calls the Python-level handler it found. Python's default one raised
+    KeyboardInterrupt, again on each later signal: a launch forwarding SIGINT plus the process
+    group's own, or a second Ctrl-C, broke ``destroy_node`` (exit -2, a bag without
+    ``metadata.yaml``). Later still, Python's finalisation resets its handlers to the default
+    (a signal then killed the process, -2/-15), and rclpy's, if still installed, crashed it
+    (SIGSEGV). SIG_IGN is the one disposition finalisation leaves alone.
+    Before ``destroy_node`` the node lingers ``LINGER`` s, its writers still there, so that a
+    reader that missed its last messages gets them repaired (a bag would lack the bridge's
+    last period that the controller had answered). A shutdown longer than ``SHUTDOWN_LIMIT``
+    dumps the threads' stacks and exits 1; SIGUSR1 dumps them at any time.
     """
     use_default_dds_profile()
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
+    for sig in SIGNALS:  # before rclpy.init, so that rclpy's handler chains to it
+        signal.signal(sig, _no_keyboard_interrupt)
     try:
         rclpy.init(args=sys.argv if argv is None else argv)
     except RCLError as exc:
@@ -51,20 +106,27 @@ def run(make_node: Callable[[], Node], argv: list[str] | None = None) -> int:
     node: Node | None = None
     try:
         node = make_node()
+        freeze_startup_objects()
         rclpy.spin(node)
     except ParameterError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except ExternalShutdownException:
         pass
     except RCLError:
         # a signal can invalidate the context between two waits of the executor
         if rclpy.ok():
             raise
     finally:
+        faulthandler.dump_traceback_later(SHUTDOWN_LIMIT, exit=True)
+        uninstall_signal_handlers()
+        for sig in SIGNALS:
+            signal.signal(sig, signal.SIG_IGN)
         if node is not None:
+            time.sleep(LINGER)
             node.destroy_node()
         rclpy.try_shutdown()
+        faulthandler.cancel_dump_traceback_later()
     return 0
 
 

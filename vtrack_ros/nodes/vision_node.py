@@ -4,6 +4,12 @@ Subscribes ``/camera/image_raw`` and ``/camera/camera_info``; publishes ``/vtrac
 (PointStamped: x = u, y = v [px], header = the image's header) when the target is found,
 ``/diagnostics`` (detection rate, latency, lost/found events) and, when enabled and
 subscribed, ``/vtrack/debug_image``. The detection itself is :mod:`vtrack_ros.vision`.
+
+Cheap per frame (issue 15): both subscriptions take the serialised bytes (``raw=True``); the
+image is a numpy view of them (:mod:`vtrack_ros.vision.cdr`, no deserialisation, no copy).
+camera_info (depth 1) is never run by the executor: the node takes the latest one itself at
+each image (:class:`Polled`), so it costs no wake-up and no wait-set pass of its own; it is
+deserialised only when its bytes change and undistortion needs it.
 """
 
 from __future__ import annotations
@@ -15,15 +21,20 @@ from typing import Any
 
 import cv2
 import numpy as np
+from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Point, PointStamped
+from rclpy.callback_groups import CallbackGroup
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import CameraInfo, Image
+from std_msgs.msg import Header
 
 from vtrack_ros import topics
 from vtrack_ros.nodes.params import Param, ParameterError, declare, watch
-from vtrack_ros.nodes.runtime import ERROR, OK, WARN, diagnostic, run, seconds
+from vtrack_ros.nodes.runtime import ERROR, OK, WARN, diagnostic, run
+from vtrack_ros.vision.cdr import RawImage, camera_info_size, parse_image
 from vtrack_ros.vision.detector import METHODS, Detection, Detector, DetectorConfig, Window
 from vtrack_ros.vision.image import ImageError, from_buffer, to_bgr
 from vtrack_ros.vision.markers import dictionary_names
@@ -52,7 +63,15 @@ PARAMS = (
         choices=("best_effort", "reliable"),
         read_only=True,
     ),
-    Param("queue_depth", 2, "image subscription depth", min=1, max=100, read_only=True),
+    Param(
+        "queue_depth",
+        1,
+        "image subscription depth; 1: a node that fell behind detects in "
+        "the newest image, not in a backlog",
+        min=1,
+        max=100,
+        read_only=True,
+    ),
     Param("publish_debug_image", False, "publish the image with the detection drawn"),
     Param(
         "diagnostics_period",
@@ -102,12 +121,16 @@ class VisionNode(Node):
             else ReliabilityPolicy.BEST_EFFORT
         )
         image_qos = QoSProfile(depth=v["queue_depth"], reliability=reliability)
-        self._info: CameraInfo | None = None
+        self._info_raw = b""  # the last camera_info as received (serialised)
+        self._info_size: tuple[int, int] | None = None  # its (width, height)
+        self._info: CameraInfo | None = None  # deserialised on demand (undistort)
         self._feature_pub = self.create_publisher(PointStamped, topics.FEATURE, 10)
         self._debug_pub = self.create_publisher(Image, topics.DEBUG_IMAGE, 2)
         self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
-        self.create_subscription(Image, topics.IMAGE, self._on_image, image_qos)
-        self.create_subscription(CameraInfo, topics.CAMERA_INFO, self._on_info, 10)
+        self.create_subscription(Image, topics.IMAGE, self._on_image, image_qos, raw=True)
+        self._info_sub = self.create_subscription(
+            CameraInfo, topics.CAMERA_INFO, _ignore, 1, callback_group=Polled(), raw=True
+        )
         self.create_timer(v["diagnostics_period"], self._report)
         self._found: bool | None = None  # state of the last frame, for lost/found events
         self._frames = self._hits = self._bad = 0
@@ -129,45 +152,68 @@ class VisionNode(Node):
         self._values = merged
         return None
 
-    def _on_info(self, msg: CameraInfo) -> None:
-        self._info = msg
+    def _take_info(self) -> None:
+        """Take the latest camera_info, if one came; only its size is read, when it changes."""
+        with self._info_sub.handle:  # rclpy's own way of taking a message (executors.py)
+            taken = self._info_sub.handle.take_message(CameraInfo, True)
+        if taken is None or taken[0] == self._info_raw:
+            return
+        try:
+            size = camera_info_size(taken[0])
+        except ImageError as exc:
+            self.get_logger().warning(f"camera_info dropped: {exc}", throttle_duration_sec=2.0)
+            return
+        self._info_raw, self._info_size, self._info = taken[0], size, None
 
-    def _on_image(self, msg: Image) -> None:
+    def _camera_info(self) -> CameraInfo | None:
+        """The last camera_info as a message (deserialised once per change)."""
+        if self._info is None and self._info_raw:
+            self._info = deserialize_message(self._info_raw, CameraInfo)
+        return self._info
+
+    def _on_image(self, raw: bytes) -> None:
         start = time.perf_counter()
         try:
+            img = parse_image(raw)
             pixels = from_buffer(
-                msg.encoding, msg.height, msg.width, msg.step, msg.data, bool(msg.is_bigendian)
+                img.encoding, img.height, img.width, img.step, img.data, img.bigendian
             )
-            t = seconds(msg.header.stamp)
+            t = img.sec + 1e-9 * img.nanosec
             window = self._predictor.window(t) if self._values["use_window"] else None
-            found = self._detector.detect(pixels, msg.encoding, window)
+            found = self._detector.detect(pixels, img.encoding, window)
         except (ImageError, cv2.error) as exc:  # bad input is dropped, never a crash
             self._bad += 1
             self._total["bad"] += 1
             self.get_logger().warning(f"image dropped: {exc}", throttle_duration_sec=2.0)
             return
         self._predictor.update(t, found)
-        info = self._info
-        if info is not None and (msg.width, msg.height) != (info.width, info.height):
+        self._take_info()
+        size = self._info_size
+        if size is not None and (img.width, img.height) != size:
             self.get_logger().warning(
-                f"image {msg.width}x{msg.height} but camera_info {info.width}x{info.height}",
+                f"image {img.width}x{img.height} but camera_info {size[0]}x{size[1]}",
                 throttle_duration_sec=2.0,
             )
         self._frames += 1
         self._total["frames"] += 1
+        header = None
         if found is not None:
             u, v = self._rectified(found.u, found.v)
-            self._feature_pub.publish(PointStamped(header=msg.header, point=Point(x=u, y=v)))
+            header = _header(img)
+            self._feature_pub.publish(PointStamped(header=header, point=Point(x=u, y=v)))
             self._hits += 1
             self._total["found"] += 1
         self._latencies.append(time.perf_counter() - start)
-        self._event(found, msg)
+        self._event(found, img)
         if self._values["publish_debug_image"] and self._debug_pub.get_subscription_count():
-            self._debug_pub.publish(self._drawn(pixels, msg, found, window))
+            header = header or _header(img)
+            self._debug_pub.publish(self._drawn(pixels, img.encoding, header, found, window))
 
     def _rectified(self, u: float, v: float) -> tuple[float, float]:
-        info = self._info
-        if not self._values["undistort"] or info is None or not any(info.d):
+        if not self._values["undistort"]:
+            return u, v
+        info = self._camera_info()
+        if info is None or not any(info.d):
             return u, v
         k = np.array(info.k, np.float64).reshape(3, 3)
         p = np.array(info.p, np.float64).reshape(3, 4)[:, :3]
@@ -175,7 +221,7 @@ class VisionNode(Node):
         point = cv2.undistortPoints(np.array([[[u, v]]]), k, np.array(info.d), P=new)
         return float(point[0, 0, 0]), float(point[0, 0, 1])
 
-    def _event(self, found: Detection | None, msg: Image) -> None:
+    def _event(self, found: Detection | None, img: RawImage) -> None:
         """Log and publish a diagnostic when the target is lost or found again."""
         now = found is not None
         if self._found is not None and now != self._found:
@@ -186,16 +232,21 @@ class VisionNode(Node):
                 self._total["lost_events"] += 1
                 text = "target lost"
                 self.get_logger().warning(text)
-            stamp = f"{msg.header.stamp.sec}.{msg.header.stamp.nanosec:09d}"
+            stamp = f"{img.sec}.{img.nanosec:09d}"
             self._diag_pub.publish(
                 diagnostic(self, OK if now else WARN, text, {"event": text, "image_stamp": stamp})
             )
         self._found = now
 
     def _drawn(
-        self, pixels: np.ndarray, msg: Image, found: Detection | None, window: Window | None
+        self,
+        pixels: np.ndarray,
+        encoding: str,
+        header: Header,
+        found: Detection | None,
+        window: Window | None,
     ) -> Image:
-        bgr = to_bgr(pixels, msg.encoding)
+        bgr = to_bgr(pixels, encoding)
         if window is not None:
             x0, y0 = int(window.u - window.half), int(window.v - window.half)
             x1, y1 = int(window.u + window.half), int(window.v + window.half)
@@ -204,7 +255,7 @@ class VisionNode(Node):
             centre = (round(found.u * 16), round(found.v * 16))
             cv2.circle(bgr, centre, round(found.radius * 16), (0, 255, 0), 1, cv2.LINE_AA, 4)
             cv2.drawMarker(bgr, (round(found.u), round(found.v)), (0, 255, 0), cv2.MARKER_CROSS, 8)
-        out = Image(header=msg.header, height=bgr.shape[0], width=bgr.shape[1], encoding="bgr8")
+        out = Image(header=header, height=bgr.shape[0], width=bgr.shape[1], encoding="bgr8")
         out.step = bgr.shape[1] * 3
         out.data = bgr.tobytes()
         return out
@@ -230,6 +281,28 @@ class VisionNode(Node):
         else:
             level, text = WARN, "target lost"
         self._diag_pub.publish(diagnostic(self, level, text, values))
+
+
+class Polled(CallbackGroup):
+    """A callback group the executor never waits on nor runs: the node takes its
+    subscriptions' messages itself, when it needs them."""
+
+    def can_execute(self, entity: Any) -> bool:
+        return False
+
+    def beginning_execution(self, entity: Any) -> bool:
+        return False
+
+    def ending_execution(self, entity: Any) -> None:
+        pass
+
+
+def _ignore(_: Any) -> None:
+    """The callback of a :class:`Polled` subscription (never called)."""
+
+
+def _header(img: RawImage) -> Header:
+    return Header(stamp=TimeMsg(sec=img.sec, nanosec=img.nanosec), frame_id=img.frame_id)
 
 
 def main(argv: list[str] | None = None) -> int:

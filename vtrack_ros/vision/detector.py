@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 
 from vtrack_ros.vision import blobs, markers
-from vtrack_ros.vision.image import to_grey, to_rgb
+from vtrack_ros.vision.image import mosaic_origin, to_grey, to_rgb
 
 METHODS = ("colour", "bright", "dark", "aruco")
 _MARGIN = 3  # px of ROI around a blob for its edge band and background ring
@@ -102,8 +102,11 @@ class Detector:
         """The target in ``pixels`` ((H, W) or (H, W, C) of ``encoding``), or None."""
         height, width = pixels.shape[:2]
         if window is not None:
-            x0 = max(math.floor(window.u - window.half), 0)
-            y0 = max(math.floor(window.v - window.half), 0)
+            x0, y0 = mosaic_origin(
+                encoding,
+                max(math.floor(window.u - window.half), 0),
+                max(math.floor(window.v - window.half), 0),
+            )
             x1 = min(math.ceil(window.u + window.half) + 1, width)
             y1 = min(math.ceil(window.v + window.half) + 1, height)
             if x1 - x0 > 2 * _MARGIN and y1 - y0 > 2 * _MARGIN:

@@ -2,6 +2,10 @@
 
 ROS-free: the node passes the message fields, nothing here knows rclpy. Conversion to the
 detector's inputs (RGB or grey) is done on crops, so a search window costs little.
+
+Bayer mosaics (``bayer_rggb8`` and the other three orders, one byte per pixel: a third of
+rgb8's bytes to publish, copy and take) are demosaiced (OpenCV's bilinear) on the crop
+only; a crop of a mosaic must start on even coordinates (:func:`mosaic_origin`).
 """
 
 from __future__ import annotations
@@ -17,15 +21,27 @@ ENCODINGS: dict[str, tuple[int, type]] = {
     "bgra8": (4, np.uint8),
     "mono8": (1, np.uint8),
     "mono16": (1, np.uint16),
+    "bayer_rggb8": (1, np.uint8),
+    "bayer_bggr8": (1, np.uint8),
+    "bayer_gbrg8": (1, np.uint8),
+    "bayer_grbg8": (1, np.uint8),
 }
-COLOUR = ("rgb8", "bgr8", "rgba8", "bgra8")
+# ROS order of the 2x2 cell -> OpenCV's name for it (OpenCV names the 2nd row's middle pair)
+_BAYER = {"bayer_rggb8": "BG", "bayer_bggr8": "RG", "bayer_gbrg8": "GR", "bayer_grbg8": "GB"}
+COLOUR = ("rgb8", "bgr8", "rgba8", "bgra8", *_BAYER)
 
-_TO_RGB = {"bgr8": cv2.COLOR_BGR2RGB, "rgba8": cv2.COLOR_RGBA2RGB, "bgra8": cv2.COLOR_BGRA2RGB}
+_TO_RGB = {
+    "bgr8": cv2.COLOR_BGR2RGB,
+    "rgba8": cv2.COLOR_RGBA2RGB,
+    "bgra8": cv2.COLOR_BGRA2RGB,
+    **{k: getattr(cv2, f"COLOR_Bayer{v}2RGB") for k, v in _BAYER.items()},
+}
 _TO_GREY = {
     "rgb8": cv2.COLOR_RGB2GRAY,
     "bgr8": cv2.COLOR_BGR2GRAY,
     "rgba8": cv2.COLOR_RGBA2GRAY,
     "bgra8": cv2.COLOR_BGRA2GRAY,
+    **{k: getattr(cv2, f"COLOR_Bayer{v}2GRAY") for k, v in _BAYER.items()},
 }
 
 
@@ -56,6 +72,22 @@ def from_buffer(
     flat = np.frombuffer(data, dtype=np.dtype(dtype).newbyteorder(">" if bigendian else "<"))
     rows = flat.reshape(height, step // itemsize)[:, : width * channels]
     return rows.reshape(height, width) if channels == 1 else rows.reshape(height, width, channels)
+
+
+def mosaic_origin(encoding: str, x: int, y: int) -> tuple[int, int]:
+    """The corner (x, y) of a crop moved down to even coordinates for a Bayer mosaic, so
+    the crop keeps the image's colour order; unchanged for other encodings."""
+    return (x - x % 2, y - y % 2) if encoding in _BAYER else (x, y)
+
+
+def bayer(rgb: np.ndarray, encoding: str = "bayer_rggb8") -> np.ndarray:
+    """(H, W) uint8 mosaic of an (H, W, 3) uint8 RGB image in the order of ``encoding``
+    (what a camera with that colour filter array delivers, before demosaicing)."""
+    order = encoding.removeprefix("bayer_").removesuffix("8")
+    out = np.empty(rgb.shape[:2], np.uint8)
+    for k, (i, j) in enumerate(((0, 0), (0, 1), (1, 0), (1, 1))):
+        out[i::2, j::2] = rgb[i::2, j::2, "rgb".index(order[k])]
+    return out
 
 
 def to_rgb(pixels: np.ndarray, encoding: str) -> np.ndarray:

@@ -1,0 +1,329 @@
+"""What each departure of the package from the paper as printed does (issue 13).
+
+    python bench/departures.py [--robot arm3dof [ur5 ...]] [--jobs 2] [--duration 20]
+                               [--out docs/results.md] [--readme README.md]
+
+ROS-free (:func:`vtrack_ros.simulate.run`), the 4 cm, 0.3 Hz circle. Rows: the package's
+default (config/controller.yaml); the paper as printed (config/paper_as_printed.yaml); each
+departure switched back to its printed form *alone* on top of the default; and all of them
+at once. Columns: exact parameters; φ̂(0) = 0.5 × the true parameters (``--param-scale 0.5``);
+0.5 px image noise + one frame of latency. Each cell: RMS and max of |Δy| over the second
+half of the run, or the time it diverged.
+
+Writes section ``departures`` of docs/results.md (every robot given; with the machine, the
+load and the commit it ran on) and, for the first robot, the compact table of section
+``readme-departures`` of README.md (default → printed per column) when its markers exist.
+
+One departure has no setting in `vtrack simulate`: the armature and the viscous friction in
+the controller's model. Its row builds the controller with those entries of φ̂(0) set to 0
+(see :func:`inertial_only`), by handing :func:`~vtrack_ros.simulate.run` a controller
+factory for the length of that run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from unittest import mock
+
+import numpy as np
+from provenance import code_version
+from results import load_average, machine, write_section
+
+from vtrack_ros import simulate
+from vtrack_ros.analysis.metrics import DIVERGE_BOUND_PX, DIVERGE_END_PX
+from vtrack_ros.core.controller import TrackingController
+from vtrack_ros.core.description import load_description
+from vtrack_ros.paths import config_path
+
+PRINTED = str(config_path("paper_as_printed.yaml"))
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@dataclass(frozen=True)
+class Departure:
+    """One row: what the paper prints, what the package does, and how to switch it back."""
+
+    name: str
+    printed: str  # what the paper prints (README column)
+    package: str  # what the package does instead (README column)
+    settings: dict = field(default_factory=dict)  # SimSettings changes
+    gains: dict = field(default_factory=dict)  # Gains changes
+    config: str | None = None  # a YAML instead of config/controller.yaml
+    inertial_only: bool = False  # φ̂(0) without armature and friction
+
+
+X_HAT_OFF = {"x_hat_offset": 0.02, "depth_scale": 1.5}
+OTHERS_OFF = {
+    "null_gain": 0.0, "anti_windup": False, "physical_projection": False, "phi_bound": 0.0,
+    "prediction": 0.0, "coulomb_scale": 0.0,
+}  # fmt: skip
+DEFAULT = Departure("package default", "", "config/controller.yaml")
+PRINTED_ROW = Departure(
+    "paper as printed (ẏ, K3 sgn, D̂⁺)",
+    "the first three rows at once",
+    "config/paper_as_printed.yaml",
+    config=PRINTED,
+)
+DEPARTURES: list[Departure] = [
+    Departure(
+        "ẏ from the features",
+        "ẏ measured (differentiated from the image); then q̇_r (16) depends on q̇ through Ḃ",
+        "ẏ = Ĵ q̇ + w (`ego_motion`): q̇_r = −ẑ D̂⁺(λΔy + w), independent of q̇",
+        {"rate_estimator": "polyfit", "rate_window": 0.05},
+    ),
+    Departure(
+        "K3 sgn(s_q)",
+        "K3 sgn(s_q), K3 above the residual of q̈_r (0.02 N m)",
+        "K3 = 0 (boundary layer 0.05 rad/s if used)",
+        gains={"K3": 0.02, "boundary": 0.0},
+    ),
+    Departure(
+        "undamped D̂⁺",
+        "D̂⁺ = D̂ᵀ(D̂D̂ᵀ)⁻¹",
+        "damped, μ = 1 px m/rad (`pinv_damping`)",
+        gains={"pinv_damping": 1e-6},
+    ),
+    Departure(
+        "x̂(0) off the ray",
+        "x̂(0) any point (here 2 cm off the first ray, at `nominal_depth`)",
+        "x̂(0) on the first measured ray at `nominal_depth` (ξ(0) = 0)",
+        {"x_hat_offset": 0.02},
+    ),
+    Departure(
+        "x̂(0) at 1.5× depth",
+        "x̂(0) any point (here on the first ray at 1.5× the true depth)",
+        "x̂(0) at `nominal_depth` 0.45 m (the true depth here)",
+        {"depth_scale": 1.5},
+    ),
+    Departure(
+        "no armature, no friction",
+        "φ: 10 inertial parameters per link",
+        "φ also holds the motors' armature, viscous and Coulomb friction (from the URDF)",
+        gains={"coulomb_scale": 0.0},  # with φ̂(0) = 0 there, no Coulomb parameter adapts
+        inertial_only=True,
+    ),
+    Departure(
+        "no posture term",
+        "q̇_r (16) only",
+        "posture in the null space of D̂ (`null_gain` 2)",
+        gains={"null_gain": 0.0},
+    ),
+    Departure(
+        "no anti-windup",
+        "(33) always",
+        "no adaptation while τ saturates (`anti_windup`)",
+        gains={"anti_windup": False},
+    ),
+    Departure(
+        "no physical projection",
+        "(33) free: a mass may go negative, an inertia indefinite",
+        "φ̂ projected onto physically consistent bodies in the K5 metric (`physical_projection`)",
+        gains={"physical_projection": False},
+    ),
+    Departure(
+        "no φ̂ bound",
+        "(33) unbounded",
+        "|φ̂ − φ̂(0)| ≤ 10 scaleᵢ (`phi_bound`)",
+        gains={"phi_bound": 0.0},
+    ),
+    Departure(
+        "no ÿ bound",
+        "ÿ as estimated",
+        "|ÿ| ≤ 5000 px/s² (`max_image_accel`)",
+        {"max_image_accel": 0.0},
+    ),
+]  # prediction: 0 in the shipped config; its effect under delay is bench/timing.py's
+ALL_ROW = Departure(
+    "everything as printed", "all rows above", "config/controller.yaml",
+    {**X_HAT_OFF, "max_image_accel": 0.0}, OTHERS_OFF, PRINTED, inertial_only=True,
+)  # fmt: skip
+ROWS = [DEFAULT, PRINTED_ROW, *DEPARTURES, ALL_ROW]
+COLUMNS: list[tuple[str, dict]] = [
+    ("exact parameters", {}),
+    ("0.5× parameters", {"param_scale": 0.5}),
+    ("0.5 px noise + 1 frame latency", {"noise_px": 0.5, "latency_steps": 1}),
+]
+
+
+def inertial_only(names: list[str]):
+    """A TrackingController factory for :func:`simulate.run` whose φ̂(0) keeps only the 10
+    inertial parameters per link of the φ̂(0) run gives it (armature, friction and whatever
+    else the model adds after them set to 0). Those entries still adapt by (33), from the
+    floor of their kind (:func:`~vtrack_ros.core.controller.parameter_scales`)."""
+    keep = np.array([not n.endswith((".armature", ".friction", ".coulomb")) for n in names])
+
+    def make(robot, camera, gains, options=None, phi0=None, **kw) -> TrackingController:
+        phi0 = robot.phi if phi0 is None else np.asarray(phi0, dtype=float)
+        return TrackingController(robot, camera, gains, options, phi0=phi0 * keep, **kw)
+
+    return make
+
+
+def code_fingerprint() -> str:
+    """A hash of the code and configs the runs use as they are on disk (vtrack_ros/ without
+    the ROS nodes, config/), to tell whether someone changed them while the bench ran (a
+    commit alone changes nothing)."""
+    digest = hashlib.sha256()
+    code = [p for p in ROOT.glob("vtrack_ros/**/*.py") if "nodes" not in p.parts]
+    for path in sorted([*code, *ROOT.glob("config/**/*.yaml")]):
+        digest.update(str(path.relative_to(ROOT)).encode() + path.read_bytes())
+    return digest.hexdigest()
+
+
+def one(job: tuple[str, Departure, str, dict, float]) -> dict:
+    """One run: robot, row, column name, column settings, duration → its summary."""
+    robot, row, column, col_settings, duration = job
+    gains, sim = simulate.load_config(row.config)
+    gains = gains.with_values(**row.gains)
+    base = simulate.SimSettings(**{**sim, "robot": robot})
+    settings = replace(
+        base, duration=duration, settle=duration / 2, **{**col_settings, **row.settings}
+    )
+    t0 = time.perf_counter()
+    if row.inertial_only:
+        names = load_description(robot).robot_model().phi_names
+        with mock.patch.object(simulate, "TrackingController", inertial_only(names)):
+            res = simulate.run(settings, gains)
+    else:
+        res = simulate.run(settings, gains)
+    return {"robot": robot, "row": row.name, "column": column,
+            "wall_s": time.perf_counter() - t0, "prediction_s": gains.prediction,
+            "peak_px": float(np.linalg.norm(res.dy, axis=1).max()) if len(res.dy) else None,
+            "end_s": float(res.t[-1]) if len(res.t) else 0.0,
+            **res.summary}  # fmt: skip
+
+
+def cell(r: dict, compact: bool = False) -> str:
+    """'RMS / max' [px]; a diverged run marked, with the time it was stopped at if it was.
+    ``compact``: the RMS alone, 'div.' for diverged (README)."""
+    stopped = r["end_s"] < r["duration_s"] - 0.015  # the run was stopped before its end
+    if r["diverged"] and (stopped or r["image_error_rms_px"] is None):
+        return "**div.**" if compact else f"**diverged** at {r['end_s']:.2f} s"
+    rms = r["image_error_rms_px"]
+    if compact:
+        return f"{rms:.3g} **div.**" if r["diverged"] else f"{rms:.3f}"
+    text = f"{rms:.3f} / {r['image_error_max_px']:.3f}"
+    return f"**diverged** (peak {r['peak_px']:.0f}): {text}" if r["diverged"] else text
+
+
+def full_table(by: dict, robot: str) -> str:
+    head = "| row | " + " | ".join(f"{c}: RMS / max px" for c, _ in COLUMNS) + " |"
+    lines = [head, "|" + "---|" * (1 + len(COLUMNS))]
+    for row in ROWS:
+        cells = " | ".join(cell(by[(robot, row.name, c)]) for c, _ in COLUMNS)
+        lines.append(f"| {row.name} | {cells} |")
+    return "\n".join(lines)
+
+
+def readme_table(by: dict, robot: str) -> str:
+    """departure | printed | package | per column: default RMS → printed-form RMS."""
+    cols = " | ".join(c for c, _ in COLUMNS)
+    lines = [
+        f"| departure | the paper prints | the package does | {cols} |",
+        "|" + "---|" * (3 + len(COLUMNS)),
+    ]
+    for row in [*DEPARTURES, PRINTED_ROW, ALL_ROW]:
+        effect = " | ".join(
+            f"{cell(by[(robot, DEFAULT.name, c)], True)} → {cell(by[(robot, row.name, c)], True)}"
+            for c, _ in COLUMNS
+        )
+        printed, package = (t.replace("|", "\\|") for t in (row.printed, row.package))
+        lines.append(f"| {row.name} | {printed} | {package} | {effect} |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("--robot", nargs="+", default=["arm3dof"], help="robot descriptions")
+    p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--duration", type=float, default=20.0)
+    p.add_argument("--out", default="docs/results.md")
+    p.add_argument("--readme", default="README.md")
+    args = p.parse_args(argv)
+    version, code, load0, t0 = (
+        code_version(),
+        code_fingerprint(),
+        load_average(),
+        time.perf_counter(),
+    )
+    jobs = [
+        (rb, row, c, ch, args.duration) for rb in args.robot for row in ROWS for c, ch in COLUMNS
+    ]
+    rows = []
+    with ProcessPoolExecutor(args.jobs) as pool:
+        for i, r in enumerate(pool.map(one, jobs), 1):
+            rows.append(r)
+            print(f"\r{i}/{len(jobs)} runs", end="", file=sys.stderr, flush=True)
+    print(file=sys.stderr)
+    wall = time.perf_counter() - t0
+    changed = (
+        ""
+        if code_fingerprint() == code
+        else f" (**the code changed during the run**: {code_version()} at the end)"
+    )
+    by = {(r["robot"], r["row"], r["column"]): r for r in rows}
+    header = (
+        f"{machine()}, {version}{changed}; {args.jobs} processes, {wall:.0f} s wall, load "
+        f"average (1/5/15 min) {load0} at the start, {load_average()} at the end. "
+        f"`python bench/departures.py --robot {' '.join(args.robot)}`: `vtrack simulate`'s "
+        f"closed loop (ROS-free), 4 cm 0.3 Hz circle, {args.duration:g} s, errors over "
+        f"t ≥ {args.duration / 2:g} s. **diverged**: |Δy| above {DIVERGE_BOUND_PX:g} px at "
+        f"some time or a mean above {DIVERGE_END_PX:g} px over the last tenth of the run "
+        f"(`analysis/metrics.py`); 'at T s': stopped there (|Δy| > "
+        f"{simulate.DIVERGED_PX:g} px or the target behind the camera)."
+    )
+    text = [
+        "## Departures from the paper as printed (issue 13)",
+        "",
+        header,
+        "",
+        "Rows: the package default (config/controller.yaml); the paper as printed "
+        "(config/paper_as_printed.yaml: ẏ differentiated from the features, K3 sgn(s_q) "
+        "with K3 = 0.02 N m and no boundary layer, undamped D̂⁺); then each departure "
+        "switched back to the printed form alone on top of the default; last, all of them "
+        "together. With ẏ from the features (`polyfit`, window 0.05 s) q̇_r = −D̂⁺(ẑλΔy − "
+        "Ḃx̂) depends on q̇ through Ḃ(q, y, q̇, ẏ), as printed; with `ego_motion` "
+        "(ẏ = Ĵq̇ + w) the q̇ terms cancel and q̇_r = −ẑD̂⁺(λΔy + w). 'x̂(0) off the ray': "
+        "2 cm perpendicular to the first measured ray at `nominal_depth`; 'at 1.5× depth': "
+        "on the ray at 1.5× the true depth (default: on the ray at `nominal_depth` 0.45 m, "
+        "the true depth of this target; 'everything as printed' has both). "
+        "'no armature, no friction': φ̂(0) with those "
+        "entries 0 (they still adapt by (33), from their floor scale). Columns: exact "
+        "parameters in φ̂(0); φ̂(0) = 0.5× the true parameters; 0.5 px image noise and one "
+        "frame (10 ms) of latency. 'everything as printed': config/paper_as_printed.yaml "
+        "with every other row's printed form too. `prediction` as the configs give it: "
+        f"config/controller.yaml {simulate.load_config(None)[0].prediction:g} s, "
+        f"config/paper_as_printed.yaml {simulate.load_config(PRINTED)[0].prediction:g} s. "
+        "(peak N): the largest |Δy| of the run [px]. Not switchable by a gain and not "
+        "measured here: the joint/velocity-limit bounds of q̇_r, the gains derived from the "
+        "model.",
+    ]
+    for robot in args.robot:
+        text += ["", f"### {load_description(robot).name}", "", full_table(by, robot)]
+    write_section(Path(args.out), "departures", "\n".join(text))
+    print("\n".join(text))
+    readme = Path(args.readme)
+    first = args.robot[0]
+    if readme.exists() and "<!-- readme-departures:start -->" in readme.read_text():
+        summary = (
+            f"Measured effect of each departure (`bench/departures.py`, {version}, "
+            f"{load_description(first).name}, 4 cm 0.3 Hz circle, {args.duration:g} s): RMS "
+            f"|Δy| [px] over t ≥ {args.duration / 2:g} s of the package default → with that "
+            "one departure switched back to the printed form; **div.**: diverged (details, "
+            f"max errors{', other robots' if len(args.robot) > 1 else ''}: docs/results.md, "
+            "section *Departures*)."
+        )
+        write_section(readme, "readme-departures", summary + "\n\n" + readme_table(by, first))
+    else:
+        print(f"{readme}: no readme-departures markers, README not written", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,80 @@
+"""Redundancy and joint limits in the nominal velocity q̇_r (an addition to the paper's (16)).
+
+With n > 2 joints the image task D̂ q̇ = ẑ ẏ_r leaves an (n − 2)-dimensional null space in
+which the paper's q̇_r = −D̂⁺(…) is silent, so a 6- or 7-DOF arm drifts or folds there. The
+posture term −k_null (I − D̂⁺D̂)(q − q_posture) is added to q̇_r: it lies in the null space of
+D̂ (exactly with the undamped D̂⁺), so D̂ s_q = ẑ s_y (36) still holds and the paper's
+analysis of the image error is untouched; the torque law's K1 s_q then drives the posture.
+
+Joint limits act on q̇_r too, as a velocity damper: near a limit the speed toward it is
+bounded by ``gain`` · (distance to the limit − margin), so a joint approaches its limit
+exponentially and never crosses it (a joint already beyond limit − margin is driven back);
+and every |q̇_r,i| is clipped to the URDF's velocity limit. The torque law tracks the
+bounded q̇_r through K1 s_q; the image task gives way where a joint is held at its limit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from vtrack_ros.core.robot import RobotModel
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """Position bounds [rad] and speed bounds [rad/s] per joint (n,), ±inf where none."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+    velocity: np.ndarray
+
+    @classmethod
+    def of(cls, robot: RobotModel) -> JointLimits:
+        """From the URDF as pinocchio reads it: a joint without limits (continuous, or
+        lower = upper) gets ±inf; a velocity limit ≤ 0 means none."""
+        m = robot.model
+        lo = np.array(m.lowerPositionLimit, dtype=float)
+        hi = np.array(m.upperPositionLimit, dtype=float)
+        free = ~(hi > lo) | (np.abs(lo) > 1e10) | (np.abs(hi) > 1e10)
+        vel = np.array(m.velocityLimit, dtype=float)
+        return cls(
+            np.where(free, -np.inf, lo),
+            np.where(free, np.inf, hi),
+            np.where(vel > 0, vel, np.inf),
+        )
+
+    def near(self, q: np.ndarray, margin: float) -> np.ndarray:
+        """(n,) bool: joints within ``margin`` of a limit, or beyond it."""
+        return (q <= self.lower + margin) | (q >= self.upper - margin)
+
+
+def null_space_projector(D: np.ndarray, D_pinv: np.ndarray) -> np.ndarray:
+    """I − D⁺D (n, n); D (2, n), D⁺ (n, 2). D (I − D⁺D) = 0 when D⁺ is the exact pseudo-inverse."""
+    return np.eye(D.shape[1]) - D_pinv @ D
+
+
+def posture_velocity(
+    D: np.ndarray, D_pinv: np.ndarray, q: np.ndarray, q_posture: np.ndarray, gain: float
+) -> np.ndarray:
+    """−k (I − D⁺D)(q − q_posture) (n,) [rad/s]: the posture error seen from the null space
+    (as e − D⁺(D e), e = q − q_posture: no n × n projector)."""
+    e = q - q_posture
+    return -gain * (e - D_pinv @ (D @ e))
+
+
+def limit_velocity(
+    qd_r: np.ndarray, q: np.ndarray, limits: JointLimits, gain: float, margin: float
+) -> np.ndarray:
+    """q̇_r (n,) bounded by the joint limits (velocity damper) and the velocity limits.
+
+    q̇_r,i ∈ [−gain (q_i − lower_i − margin), gain (upper_i − margin − q_i)] ∩ [−v_i, v_i];
+    the position bound wins where the two conflict (a joint beyond limit − margin is sent
+    back at a speed no larger than v_i).
+    """
+    top = np.minimum(gain * (limits.upper - margin - q), limits.velocity)
+    bottom = np.maximum(-gain * (q - limits.lower - margin), -limits.velocity)
+    top = np.maximum(top, -limits.velocity)
+    bottom = np.minimum(bottom, limits.velocity)
+    return np.minimum(np.maximum(qd_r, bottom), np.maximum(top, bottom))  # np.clip, cheaper
