@@ -29,7 +29,13 @@ from vtrack_ros.analysis.bag import Recording, Series
 from vtrack_ros.core.description import load_description
 from vtrack_ros.core.trajectories import TrajectorySpec, make_trajectory
 from vtrack_ros.demo import EXIT_INTERRUPTED
-from vtrack_ros.demo_nodes import AUTOGROUP, _child_setup, free_domain, priority_missing
+from vtrack_ros.demo_nodes import (
+    AUTOGROUP,
+    _child_setup,
+    autogroup_nice,
+    free_domain,
+    priority_missing,
+)
 from vtrack_ros.demo_results import joint_limit_excess
 from vtrack_ros.nodes.runtime import seconds
 from vtrack_ros.paths import config_path
@@ -271,14 +277,16 @@ def test_realtime_priority_reaches_the_session_autogroup() -> None:
     with sched_autogroup only the session's autogroup nice orders it against other sessions
     (a lockstep demo beside it), so both must carry the value (needs CAP_SYS_NICE: else the
     child keeps 0, which is what an unprivileged user gets)."""
-    probe = "import os; print(os.nice(0), open('/proc/self/autogroup').read().split()[-1])"
-    out = subprocess.run(
+    probe = "import os; print(os.nice(0)); print(open('/proc/self/autogroup').read())"
+    own, group = subprocess.run(
         [sys.executable, "-c", probe], start_new_session=True, preexec_fn=_child_setup(-3),
         capture_output=True, text=True, check=True,
-    ).stdout.split()  # fmt: skip
-    if out[0] == "0":
+    ).stdout.split("\n", 1)  # fmt: skip
+    if own == "0":
         pytest.skip("no permission to raise the priority (CAP_SYS_NICE)")
-    assert out == ["-3", "-3"], out
+    if autogroup_nice(group) is None:
+        pytest.skip(f"an autogroup file without a nice value: {group!r}")
+    assert (int(own), autogroup_nice(group)) == (-3, -3), (own, group)
 
 
 def test_a_priority_not_granted_is_named() -> None:
@@ -287,3 +295,11 @@ def test_a_priority_not_granted_is_named() -> None:
     own = os.getpriority(os.PRIO_PROCESS, 0)
     assert priority_missing(os.getpid(), own - 5) is not None
     assert "instead of" in priority_missing(os.getpid(), own - 5)
+
+
+def test_an_autogroup_file_without_a_nice_value_is_no_autogroup() -> None:
+    """CI's kernel gives an empty ``/proc/PID/autogroup``; that read as a list index error
+    and failed the priority check. Such a file means no autogroup, not a crash."""
+    assert autogroup_nice("/autogroup-12 nice -5\n") == -5
+    assert autogroup_nice("") is None
+    assert autogroup_nice("/autogroup-12 nice x") is None

@@ -10,12 +10,13 @@ elapsed time. A stalled bridge stops sim time for everyone (no /clock); on resum
 goes on where it stopped (it must not jump).
 
 Asserted from the bag: tracking had converged before the stall (image error RMS over the
-last second < 2 px; measured 0.25-0.30 px); in the first second after resume every command
-|τ| ≤ 1.1 |τ_hold(q)|, the hold torque at the recorded q (gravity compensation with the
-recorded φ̂; in lockstep tracking of this circle |τ|/|τ_hold| stays in 0.992–1.008; measured
-after a controller stall 1.067-1.088, the arm 7 px off the target on resume, after a bridge
-stall 1.009-1.013); the image error back below 2 px within 1 s of resume (measured 0.12-0.13
-s after a controller stall, never above it after a bridge stall) and staying there.
+last second < 2 px; measured 0.25-0.30 px idle, 0.62 px in CI); in the first second after
+resume every command |τ| ≤ 1.2 |τ_hold(q)|, the hold torque at the recorded q (gravity
+compensation with the recorded φ̂; in lockstep tracking of this circle |τ|/|τ_hold| stays in
+0.992–1.008; measured after a controller stall 1.067-1.088 idle and 1.119 in CI, the arm 7-9
+px off the target on resume, after a bridge stall 1.009-1.013; before the fix of the stall
+handling 5.6); the image error back below 2 px within 0.3 s of resume (measured 0.12-0.14 s
+after a controller stall, never above it after a bridge stall) and staying there.
 """
 
 from __future__ import annotations
@@ -38,8 +39,9 @@ STALL = 0.3  # wall s
 TRACKED = 2.0  # sim s of tracking before the stall (converged: the transient is over in 0.5 s)
 DURATION = 12.0  # sim s; the realtime bridge holds the arm until the first command (1.2-2.3 s)
 CONVERGED_PX = 2.0
-BACK_WITHIN = 1.0  # sim s
-TORQUE_MARGIN = 0.10  # |τ| ≤ (1 + this) |τ_hold(q)| after resume
+BACK_WITHIN = 0.3  # sim s: the error under CONVERGED_PX again (measured 0.12-0.14 s)
+AFTER = 1.0  # sim s after resume whose torques are checked
+TORQUE_MARGIN = 0.2  # |τ| ≤ (1 + this) |τ_hold(q)| after resume (measured 0.067-0.119)
 # what `vtrack demo --realtime --timer` sets (not its nice -10: these processes are the
 # test harness's)
 REALTIME_TIMER = realtime_parameters(timer=True)
@@ -64,7 +66,7 @@ def stall(system: System, name: str) -> tuple[float, float]:
         "the controller to track",
     )
     system.until(system.sim_time + TRACKED)
-    assert system.sim_time + 2 * BACK_WITHIN < DURATION, "started too late to see the resume"
+    assert system.sim_time + 2 * AFTER < DURATION, "started too late to see the resume"
     pgid = os.getpgid(system.procs[name].pid)
     before = system.sim_time
     os.killpg(pgid, signal.SIGSTOP)
@@ -97,8 +99,8 @@ def check_after_resume(rec: Recording, resume: float, before: float) -> dict[str
     hold = np.array(
         [hold_torque(q[[i]], np.zeros((1, 3)), phi[j], 0.0)[0] for i, j in zip(iq, ip, strict=True)]
     )
-    tracking = (t_cmd > 1.0) & (t_cmd < before)
-    after = (t_cmd >= resume - 1e-9) & (t_cmd < resume + BACK_WITHIN)
+    tracking = (t_cmd > before - 1.0) & (t_cmd < before)
+    after = (t_cmd >= resume - 1e-9) & (t_cmd < resume + AFTER)
     assert after.any(), "no command after resume"
     ratio = np.linalg.norm(tau, axis=1) / np.linalg.norm(hold, axis=1)  # |τ| / |τ_hold(q)|
     t_e, dy = series(rec, "image_error")
@@ -112,8 +114,8 @@ def check_after_resume(rec: Recording, resume: float, before: float) -> dict[str
         "torque_over_hold_before": peak(ratio[tracking]),
         "torque_over_hold_after": peak(ratio[after]),
         "error_before_rms_px": level,
-        "error_peak_after_px": peak(e_l[t_l < resume + BACK_WITHIN]),
-        "tracking_steps_after": int(np.sum(t_l < resume + BACK_WITHIN)),
+        "error_peak_after_px": peak(e_l[t_l < resume + AFTER]),
+        "tracking_steps_after": int(np.sum(t_l < resume + AFTER)),
         "back_within_s": back,
     }
     print(figures)

@@ -113,15 +113,28 @@ def _child_setup(nice: int) -> Callable[[], None]:
     return setup
 
 
+def autogroup_nice(text: str) -> int | None:
+    """The nice value in a ``/proc/PID/autogroup`` file (``/autogroup-12 nice -5``), or None
+    where the kernel gives no such line (seen in CI: the file exists and is empty)."""
+    fields = text.split()
+    if len(fields) != 3 or fields[1] != "nice":
+        return None
+    try:
+        return int(fields[2])
+    except ValueError:
+        return None
+
+
 def priority_missing(pid: int, nice: int) -> str | None:
     """Why process ``pid`` does not run at ``nice`` (its own nice value, and its session's
     autogroup where the kernel has autogroups), or None when it does."""
     try:
         own = os.getpriority(os.PRIO_PROCESS, pid)
         group = Path(f"/proc/{pid}/autogroup")
-        shared = int(group.read_text().split()[-1]) if group.exists() else nice
-    except (OSError, ValueError):
+        shared = autogroup_nice(group.read_text()) if group.exists() else None
+    except OSError:
         return None  # gone already, or not Linux: nothing to say
+    shared = nice if shared is None else shared
     if own == nice and shared == nice:
         return None
     return f"nice {own}, autogroup nice {shared} instead of {nice} (needs CAP_SYS_NICE)"
