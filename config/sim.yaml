@@ -13,6 +13,7 @@ sim_bridge:
     control_period: 0.01              # s, joint states and effort commands
     camera_rate: 100.0                # frames/s; 1/camera_rate a whole number of periods
     time_mode: lockstep               # lockstep (sim time, /clock) or realtime (wall clock)
+    real_time_factor: 1.0             # realtime: sim s per wall s paced to (< 1: a slow machine)
     lockstep_timeout: 1.0             # wall s to wait for the command of a period, then zero torque
     startup_timeout: 30.0             # wall s to wait for a controller before t = 0 (0: none)
     command_timeout: 0.5              # realtime / paused: zero torque once the command is older;

@@ -156,7 +156,8 @@ class SimBridge(Node):
         self.actuator = Actuator(len(self.world.joint_names))
         self.delay_steps = round(p["actuation_delay"] / self.world.dt)
         self.sampled: dict[tuple[int, int], int] = {}  # stamp -> physics step of the sample
-        self.pacer = Pacer(p["control_period"], MAX_LAG)
+        factor = p["real_time_factor"] if self.mode == "realtime" else 1.0
+        self.pacer = Pacer(p["control_period"], MAX_LAG, factor=factor)
         self.rtf_window: tuple[float, float] | None = None  # (wall, sim) of the last report
         self.lockstep_timeouts = 0
         self.stamped_commands = False  # a JointState command came: arrays no longer answer
@@ -183,7 +184,7 @@ class SimBridge(Node):
         watch(self, PARAMS, self._on_change)
 
         wall = Clock(clock_type=ClockType.STEADY_TIME)
-        self.ticker = self.create_timer(p["control_period"], self._tick, clock=wall)
+        self.ticker = self.create_timer(self.pacer.tick, self._tick, clock=wall)
         self.deadline = self.create_timer(p["lockstep_timeout"], self._on_deadline, clock=wall)
         self.deadline.cancel()
         self.pub_diagnostics = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)

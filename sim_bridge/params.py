@@ -67,6 +67,15 @@ PARAMS = (
         choices=("lockstep", "realtime", "wallclock"),
     ),
     Param(
+        "real_time_factor",
+        1.0,
+        "realtime: sim seconds per wall second the physics is paced to; below 1 on a machine "
+        "that cannot run the loop at 1x (as Gazebo's real_time_factor)",
+        min=0.01,
+        max=1.0,
+        read_only=True,
+    ),
+    Param(
         "actuation_delay",
         0.0,
         "a command acts this long after the sample it was computed from [s] (physics steps)",

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 
+from vtrack_ros.demo_nodes import child_setup
 from vtrack_ros.nodes.runtime import use_default_dds_profile
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -43,15 +44,21 @@ class Processes:
         self.logdir = logdir
         self.procs: list[subprocess.Popen] = []
 
-    def node(self, name: str, *ros_args: str) -> subprocess.Popen:
-        """Start node ``name`` with ``--ros-args *ros_args``; output goes to a log file."""
+    def node(self, name: str, *ros_args: str, nice: int = 0) -> subprocess.Popen:
+        """Start node ``name`` with ``--ros-args *ros_args``; output goes to a log file;
+        ``nice`` > 0 lowers its priority (as the demo's realtime bridge, no privilege needed)."""
         cmd = [sys.executable, "-m", "vtrack_ros.cli", "node", name, "--ros-args", *ros_args]
-        return self.start(cmd, log=name)
+        return self.start(cmd, log=name, nice=nice)
 
-    def start(self, cmd: list[str], log: str = "proc") -> subprocess.Popen:
+    def start(self, cmd: list[str], log: str = "proc", nice: int = 0) -> subprocess.Popen:
         out = open(self.logdir / f"{log}-{len(self.procs)}.log", "w")  # noqa: SIM115
         proc = subprocess.Popen(
-            cmd, env=self.env, stdout=out, stderr=subprocess.STDOUT, start_new_session=True
+            cmd,
+            env=self.env,
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+            preexec_fn=child_setup(nice),
         )
         self.procs.append(proc)
         return proc

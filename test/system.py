@@ -27,6 +27,7 @@ from rosgraph_msgs.msg import Clock
 from vtrack_ros import topics
 from vtrack_ros.analysis.bag import Recording, load
 from vtrack_ros.core.robot import RobotModel
+from vtrack_ros.demo import realtime_nice
 from vtrack_ros.demo_nodes import missing_for_start
 from vtrack_ros.nodes.runtime import seconds
 from vtrack_ros.paths import config_path
@@ -107,7 +108,11 @@ class System:
         override.write_text(yaml.safe_dump({name: {"ros__parameters": self.params[name]}}))
         files = [str(config_path(CONFIG[name]))] if name in CONFIG else []
         args = [a for f in [*files, str(override)] for a in ("--params-file", f)]
-        self.procs[name] = self.processes.node(name, *args)
+        # realtime: the bridge yields the CPU to the loop, as in the demo (the loop nodes
+        # stay at nice 0: these are the test harness's processes)
+        realtime = self.params["sim_bridge"].get("time_mode") == "realtime"
+        nice = realtime_nice(name, 0) if realtime and name == "sim_bridge" else 0
+        self.procs[name] = self.processes.node(name, *args, nice=nice)
         return self.procs[name]
 
     def start(self, duration: float, **overrides: dict[str, Any]) -> None:

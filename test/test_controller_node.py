@@ -78,12 +78,19 @@ class Peer:
         sub(DiagnosticArray, topics.DIAGNOSTICS, self.diagnostics.append, 100)
         sub(MarkerArray, markers.TOPIC, self.markers.append, 100)
 
-    def send_joints(self, t: float, q, qd, names=("extra", "joint2", "joint3", "joint1")) -> None:
-        """A joint state in a scrambled order with an extra joint (matched by name)."""
-        values = {"extra": (7.0, 0.0), **{f"joint{i + 1}": (q[i], qd[i]) for i in range(3)}}
+    def send_joints(
+        self, t: float, q, qd, names=("extra", "joint2", "joint3", "joint1"), effort=None
+    ) -> None:
+        """A joint state in a scrambled order with an extra joint (matched by name);
+        ``effort`` (joint1..3 order): the torque in force, as the bridge reports it."""
+        tau = np.zeros(3) if effort is None else effort
+        values = {"extra": (7.0, 0.0, 0.0)}
+        values |= {f"joint{i + 1}": (q[i], qd[i], tau[i]) for i in range(3)}
         msg = JointState(name=list(names))
         msg.position = [float(values[n][0]) for n in names]
         msg.velocity = [float(values[n][1]) for n in names]
+        if effort is not None:
+            msg.effort = [float(values[n][2]) for n in names]
         msg.header.stamp = stamp(t)
         self.joints.publish(msg)
 
@@ -678,6 +685,34 @@ def test_measured_prediction_covers_the_wait_for_the_feature(context) -> None:
     same = [float(v) for v in CAMERA.principal_point]
     assert node.set_parameters([Parameter("y_d", value=same)])[0].successful
     assert node.controller.gains.prediction == 0.003
+
+
+@pytest.mark.timeout(60)
+def test_measured_prediction_follows_the_delay_echoed_in_the_efforts(context) -> None:
+    """The joint states report as effort the command of the sample three periods earlier
+    (it came into force 20-30 ms after its sample: a driver on its own clock, a slow machine).
+    The measured prediction becomes that delay, 25 ms ± half a period, where `prediction`
+    + the joint state's age gave 3-10 ms (a realtime demo on a 2-core AMD EPYC measured
+    19-38 ms of delay, predicted 13 ms, and diverged)."""
+    params = dict(use_sim_time=True, sync_inputs=True, sync_wait=0.3, prediction=0.003,
+                  prediction_measured=True, max_prediction=0.05)  # fmt: skip
+    node, peer, executor, drive = started_with_camera(context, 0.99, **params)
+    commands: dict[int, np.ndarray] = {}
+    for k in range(15):
+        t = 1.0 + 0.01 * k
+        q, qd, y = motion(t)
+        drive.clock(t)
+        in_force = commands.get(round((t - 0.03) * 1e9), np.zeros(3))
+        peer.send_joints(t, q, qd, effort=in_force)
+        peer.send_feature(t, y)
+        t_ns = round(t * 1e9)
+        answered = lambda t_ns=t_ns: any(ns(e) == t_ns for e in peer.efforts)  # noqa: E731
+        assert spin_until(executor, answered, 5.0)
+        command = next(e for e in peer.efforts if ns(e) == t_ns)
+        commands[t_ns] = np.array([command.effort[command.name.index(f"joint{i + 1}")]
+                                   for i in range(3)])  # fmt: skip
+    assert node._horizons[-1] == pytest.approx(0.025, abs=1e-9), node._horizons
+    assert max(node._horizons[:5]) < 0.02  # before any delay was seen: prediction + age
 
 
 @pytest.mark.timeout(60)

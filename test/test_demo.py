@@ -31,8 +31,8 @@ from vtrack_ros.core.trajectories import TrajectorySpec, make_trajectory
 from vtrack_ros.demo import EXIT_INTERRUPTED
 from vtrack_ros.demo_nodes import (
     AUTOGROUP,
-    _child_setup,
     autogroup_nice,
+    child_setup,
     free_domain,
     priority_missing,
 )
@@ -279,7 +279,7 @@ def test_realtime_priority_reaches_the_session_autogroup() -> None:
     child keeps 0, which is what an unprivileged user gets)."""
     probe = "import os; print(os.nice(0)); print(open('/proc/self/autogroup').read())"
     own, group = subprocess.run(
-        [sys.executable, "-c", probe], start_new_session=True, preexec_fn=_child_setup(-3),
+        [sys.executable, "-c", probe], start_new_session=True, preexec_fn=child_setup(-3),
         capture_output=True, text=True, check=True,
     ).stdout.split("\n", 1)  # fmt: skip
     if own == "0":

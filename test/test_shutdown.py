@@ -146,6 +146,8 @@ def test_sigusr1_dumps_the_stacks_of_a_running_node(processes, node: Node) -> No
     _wait(lambda: node.count_publishers(topics.FEATURE) > 0, what="the vision node")
     os.kill(proc.pid, signal.SIGUSR1)
     _wait(lambda: "most recent call first" in processes.log(proc), what="the stack dump")
-    assert "rclpy" in processes.log(proc)  # the main thread is in the executor's spin
+    # the main thread's stack down from the entry point (not necessarily in rclpy's spin: a
+    # dump once caught the node finishing its start-up, garbage-collecting)
+    assert "vtrack_ros/cli.py" in processes.log(proc)
     assert proc.poll() is None
     assert processes.stop(proc) == 0, processes.log(proc)

@@ -322,7 +322,6 @@ def test_lockstep_actuation_delay_is_deterministic(processes, probe_factory):
     np.testing.assert_array_equal(q[1:], np.array(expected))
 
 
-
 @pytest.mark.timeout(60)
 def test_a_late_frame_carries_its_capture_time(processes, probe_factory):
     """image.latency_frames 2 in lockstep: the frame published with the joint state of t_k is
@@ -350,6 +349,7 @@ def test_a_late_frame_carries_its_capture_time(processes, probe_factory):
         got = np.frombuffer(bytes(probe.got[topics.IMAGE][k].data), np.uint8)
         np.testing.assert_array_equal(got.reshape(frames[k].shape), frames[k])
 
+
 def realtime_bridge(world: World, **state) -> SimpleNamespace:
     """The state _physics_until works on, for a world, wall time 100.0 s at step 0."""
     defaults = {"held": None, "arrivals": [], "delay_steps": 0, "sampled": {}}
@@ -360,6 +360,24 @@ def realtime_bridge(world: World, **state) -> SimpleNamespace:
     )  # fmt: skip
     bridge._time_out = lambda *args: SimBridge._time_out(bridge, *args)
     return bridge
+
+
+def test_a_real_time_factor_paces_one_period_every_period_over_factor():
+    """real_time_factor 0.5: ticks every 20 ms wall, one 10 ms period each, on schedule;
+    an early tick waits; a 0.3 s stall slips the schedule by the wall time lost."""
+    pacer = Pacer(0.01, 0.05, factor=0.5)
+    assert pacer.tick == pytest.approx(0.02)
+    pacer.restart(10.0, 1.0)  # sim 1.0 s due at wall 10.0 s
+    sim, ran = 1.0, []
+    for now in (10.0, 10.02, 10.028, 10.04):
+        n = pacer.periods_due(now, sim)
+        sim += n * 0.01
+        ran.append(n)
+    assert ran == [1, 1, 0, 1]  # 10.028: 6 ms (sim) ahead of the schedule, waits
+    assert pacer.lag(10.06, sim) == pytest.approx(0.0)  # 3 periods in 60 ms of wall time
+    assert pacer.periods_due(10.36, sim) == 1  # after a 0.3 s stall
+    assert pacer.slipped == pytest.approx(0.30)  # wall s lost: sim 0.15 s behind at 0.5x
+    assert pacer.lag(10.38, sim + 0.01) == pytest.approx(0.0)
 
 
 @pytest.mark.filterwarnings("ignore:link link1. URDF inertia")

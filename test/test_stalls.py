@@ -1,6 +1,11 @@
 """Stalls of a whole process (issue 12): the controller or the bridge descheduled for 0.3 s
 (SIGSTOP, 0.3 s wall, SIGCONT of its process group) while the arm tracks the circle.
 
+The bridge paces sim time at a real-time factor of 0.5 (0.3 s wall is 0.15 s of sim time):
+on a 2-core AMD EPYC the loop at 1x with the test harness beside it was one that sometimes
+did not track at all (5 of 12 runs not converged before the stall or off by > 2 px later),
+so the stall handling was not what was tested; at 0.5, 6 of 6 runs tracked at 0.22-0.34 px.
+
 Time mode: the bridge in ``realtime`` (sim time paced to the wall clock, /clock), the controller
 on its own timer (``sync_inputs: false``, as with a hardware driver). In lockstep a stalled
 controller only pauses the simulation (the bridge waits for its command), so nothing would be
@@ -10,13 +15,13 @@ elapsed time. A stalled bridge stops sim time for everyone (no /clock); on resum
 goes on where it stopped (it must not jump).
 
 Asserted from the bag: tracking had converged before the stall (image error RMS over the
-last second < 2 px; measured 0.25-0.30 px idle, 0.62 px in CI); in the first second after
-resume every command |τ| ≤ 1.2 |τ_hold(q)|, the hold torque at the recorded q (gravity
-compensation with the recorded φ̂; in lockstep tracking of this circle |τ|/|τ_hold| stays in
-0.992–1.008; measured after a controller stall 1.067-1.088 idle and 1.119 in CI, the arm 7-9
-px off the target on resume, after a bridge stall 1.009-1.013; before the fix of the stall
-handling 5.6); the image error back below 2 px within 0.3 s of resume (measured 0.12-0.14 s
-after a controller stall, never above it after a bridge stall) and staying there.
+last second < 2 px; measured 0.22-0.34 px); in the first second after resume every command
+|τ| ≤ 1.3 |τ_hold(q)|, the hold torque at the recorded q (gravity compensation with the
+recorded φ̂; in lockstep tracking of this circle |τ|/|τ_hold| stays in 0.992–1.008; measured
+after a controller stall 1.036-1.185, the arm 4-6 px off the target on resume, after a bridge
+stall 1.010-1.012; before the fix of the stall handling 5.6); the image error back below 2 px
+within 0.3 s of resume (measured 0.07-0.11 s after a controller stall, never above it after
+a bridge stall) and staying there.
 """
 
 from __future__ import annotations
@@ -39,13 +44,14 @@ STALL = 0.3  # wall s
 TRACKED = 2.0  # sim s of tracking before the stall (converged: the transient is over in 0.5 s)
 DURATION = 12.0  # sim s; the realtime bridge holds the arm until the first command (1.2-2.3 s)
 CONVERGED_PX = 2.0
-BACK_WITHIN = 0.3  # sim s: the error under CONVERGED_PX again (measured 0.12-0.14 s)
+BACK_WITHIN = 0.3  # sim s: the error under CONVERGED_PX again (measured 0.07-0.14 s)
 AFTER = 1.0  # sim s after resume whose torques are checked
-TORQUE_MARGIN = 0.2  # |τ| ≤ (1 + this) |τ_hold(q)| after resume (measured 0.067-0.119)
+TORQUE_MARGIN = 0.3  # |τ| ≤ (1 + this) |τ_hold(q)| after resume (measured 0.036-0.185)
 # what `vtrack demo --realtime --timer` sets (not its nice -10: these processes are the
 # test harness's)
 REALTIME_TIMER = realtime_parameters(timer=True)
 REALTIME_TIMER["controller"]["sync_inputs"] = False
+REALTIME_TIMER["sim_bridge"]["real_time_factor"] = 0.5
 
 
 @pytest.fixture

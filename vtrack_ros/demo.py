@@ -122,6 +122,13 @@ def parser() -> argparse.ArgumentParser:
         help="bridge paced to the wall clock (sim time at <= 1x real time) instead of lockstep",
     )
     p.add_argument(
+        "--real-time-factor",
+        type=float,
+        metavar="F",
+        help="with --realtime: pace sim time to F x the wall clock (0 < F <= 1; default 1), for a "
+        "machine that cannot run the loop at 1x",
+    )
+    p.add_argument(
         "--timer",
         action="store_true",
         help="controller on its own rate_hz timer (sync_inputs false, as with a hardware "
@@ -214,8 +221,22 @@ REALTIME_PREDICTION = 0.003
 # permitted), as a robot's control stack does: on a machine loaded by other work (another
 # demo, a test suite) their 1 core was shared evenly with it, the controller then stalled
 # 30-50 ms, holding a corrective torque that long, and the loop diverged.
-REALTIME_LOOP = ("sim_bridge", "vision", "controller")
+REALTIME_LOOP = ("vision", "controller")
 REALTIME_NICE = -10
+# The simulator runs SIM_YIELD nice levels below the loop (nice 0 beside a loop at -10, 10
+# when the loop could not be raised: lowering needs no privilege). Where the machine cannot
+# run the loop and the simulation at 1x, the bridge falls behind the wall clock and slows
+# down (its pacing), instead of taking the CPU from the vision node: on a 2-core AMD EPYC,
+# with the bridge at the loop's priority, the vision node got no CPU for 0.1 s at a time.
+SIM_YIELD = 10
+
+
+def realtime_nice(name: str, loop_nice: int) -> int:
+    """The nice value node ``name`` asks for in realtime, ``loop_nice`` being what the loop
+    nodes got (0 without CAP_SYS_NICE)."""
+    if name in REALTIME_LOOP:
+        return REALTIME_NICE
+    return loop_nice + SIM_YIELD if name == "sim_bridge" else 0
 
 
 def realtime_parameters(timer: bool) -> dict[str, dict[str, Any]]:
@@ -264,6 +285,8 @@ def node_parameters(args: argparse.Namespace, bag: Path) -> dict[str, dict[str, 
         realtime = realtime_parameters(args.timer)
         bridge.update(realtime["sim_bridge"])
         controller.update(realtime["controller"])
+        if args.real_time_factor is not None:
+            bridge["real_time_factor"] = args.real_time_factor
     if args.controller:
         controller["controller_type"] = args.controller
     if args.param_scale is not None:
@@ -378,15 +401,23 @@ class Session:
         self.task = self.progress.add_task("starting", total=args.duration, rtf="–", dy="–")
 
     def start(self, name: str, files: list[Path]) -> None:
-        nice = REALTIME_NICE if self.args.realtime and name in REALTIME_LOOP else 0
+        nice = realtime_nice(name, self._loop_nice()) if self.args.realtime else 0
         self.nodes[name] = NodeProcess.start(name, files, self.env, self.logdir, nice)
-        missing = priority_missing(self.nodes[name].proc.pid, nice) if nice else None
+        missing = priority_missing(self.nodes[name].proc.pid, nice) if nice < 0 else None
         if missing:
             self.progress.console.print(
                 f"vtrack demo: warning: {name} runs at {missing}: on a loaded machine the "
                 "realtime loop then shares the CPU with everything else"
             )
         self.progress.update(self.task, description=f"starting {name}")
+
+    def _loop_nice(self) -> int:
+        """The nice value the controller got (0 before it runs, or where it is gone)."""
+        node = self.nodes.get("controller")
+        try:
+            return os.getpriority(os.PRIO_PROCESS, node.proc.pid) if node else 0
+        except OSError:
+            return 0
 
     def spin_until(
         self, done: Callable[[], bool], timeout: float, exited: tuple[str, ...] = ()
@@ -494,6 +525,10 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError("--duration must be > 0")
         if args.timer and not args.realtime:
             raise ValueError("--timer needs --realtime (in lockstep, sim time waits for commands)")
+        if args.real_time_factor is not None and not (
+            args.realtime and 0 < args.real_time_factor <= 1
+        ):
+            raise ValueError("--real-time-factor needs --realtime and a value in (0, 1]")
         if args.settle is not None and not 0 <= args.settle < args.duration:
             raise ValueError("--settle must be in [0, duration)")
         if (out / "bag").exists():

@@ -91,7 +91,7 @@ def _die_with_parent() -> None:
 AUTOGROUP = Path("/proc/self/autogroup")
 
 
-def _child_setup(nice: int) -> Callable[[], None]:
+def child_setup(nice: int) -> Callable[[], None]:
     """What the child runs before exec: :func:`_die_with_parent`, then its nice value raised
     by ``nice`` (negative: a higher priority) where permitted (CAP_SYS_NICE), else kept.
 
@@ -153,7 +153,7 @@ class NodeProcess:
     def start(
         cls, name: str, files: list[Path], env: dict[str, str], logdir: Path, nice: int = 0
     ) -> NodeProcess:
-        """Start node ``name`` with its parameter ``files``; ``nice``: see :func:`_child_setup`."""
+        """Start node ``name`` with its parameter ``files``; ``nice``: see :func:`child_setup`."""
         cmd = [sys.executable, "-m", "vtrack_ros.cli", "node", name, "--ros-args"]
         for f in files:
             cmd += ["--params-file", str(f)]
@@ -166,7 +166,7 @@ class NodeProcess:
             stdout=out,
             stderr=subprocess.STDOUT,
             start_new_session=True,
-            preexec_fn=_child_setup(nice),
+            preexec_fn=child_setup(nice),
         )
         return cls(name, proc, log, out)
 

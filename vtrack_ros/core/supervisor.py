@@ -156,6 +156,20 @@ def joint_sample(
     return q, qd
 
 
+def effort_sample(
+    names: Sequence[str], effort: Sequence[float], joints: Sequence[str]
+) -> np.ndarray | None:
+    """A JointState's efforts (n,) in ``joints`` order, or None when it has none for each
+    name, misses a joint or has a non-finite one (efforts are optional in a JointState)."""
+    if len(effort) != len(names):
+        return None
+    index = {name: i for i, name in enumerate(names)}
+    if any(j not in index for j in joints):
+        return None
+    tau = np.array([effort[index[j]] for j in joints], dtype=float)
+    return tau if np.all(np.isfinite(tau)) else None
+
+
 def feature_problem(u: float, v: float, stamp: float, now: float, limits: Limits) -> str | None:
     """Why a feature sample (u, v) [px] stamped ``stamp`` must be dropped, or None."""
     if not (math.isfinite(u) and math.isfinite(v)):

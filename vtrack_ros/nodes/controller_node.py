@@ -38,6 +38,7 @@ from visualization_msgs.msg import MarkerArray
 from vtrack_ros import topics
 from vtrack_ros.core.camera import Camera, intrinsic_matrix
 from vtrack_ros.core.controller import StepResult, TrackingController
+from vtrack_ros.core.delay import DelayEstimator
 from vtrack_ros.core.estimators import FeatureRates
 from vtrack_ros.core.gains import ControllerOptions, Gains
 from vtrack_ros.core.supervisor import (
@@ -46,6 +47,7 @@ from vtrack_ros.core.supervisor import (
     State,
     Supervisor,
     Transition,
+    effort_sample,
     feature_problem,
     joint_sample,
     result_problem,
@@ -104,6 +106,7 @@ class ControllerNode(Node):
         )  # fmt: skip
         self._compute: list[float] = []
         self._horizons: list[float] = []  # measured predictions since the last report [s]
+        self._delay = DelayEstimator(p["max_prediction"])  # from the joint states' efforts
         self._at_limit: list[str] = []  # joints held at a position limit in the last step
         # the last event and its stamp [s], repeated in every report: an event message
         # published before a late subscriber (a restarted process, a recorder) matched is lost
@@ -250,6 +253,9 @@ class ControllerNode(Node):
             return
         self._joint_stamp = seconds(msg.header.stamp)
         self._joint = (*sample, self._now())
+        effort = effort_sample(msg.name, msg.effort, self._joints)
+        if effort is not None:
+            self._delay.observe(self._joint_stamp, effort)
         self._joint_wall = time.monotonic()
         self._stalled = False
         behind = self._now() - self._joint_stamp
@@ -494,14 +500,20 @@ class ControllerNode(Node):
         joint state's age now (at most ``max_prediction``); else None (the core predicts its
         constant ``prediction``). The age: the wall time since it arrived (a command acts
         when it reaches a bridge or driver on its own clock), or, when the clock has gone on
-        since its stamp (the node took it late), the clock's time since the stamp if larger."""
+        since its stamp (the node took it late), the clock's time since the stamp if larger.
+        Where the joint states echo the commands in their efforts (a simulator, an effort
+        interface reporting its command), the measured delay from sample to action
+        (:class:`DelayEstimator`) when it is longer: on a slow machine the fixed part
+        under-estimated it by half and the loop diverged."""
         if not self._p["prediction_measured"]:
             return None
         age = time.monotonic() - self._joint_wall
         behind = self._now() - self._joint_stamp
         if behind <= self.supervisor.limits.joint_state_timeout:  # the stamp is on this clock
             age = max(age, behind)
-        h = min(self.controller.gains.prediction + age, self._p["max_prediction"])
+        h = self.controller.gains.prediction + age
+        echoed = self._delay.delay  # the delay seen in the effort echo, where there is one
+        h = min(h if echoed is None else max(h, echoed), self._p["max_prediction"])
         self._horizons.append(h)
         return h
 
@@ -561,6 +573,7 @@ class ControllerNode(Node):
         command = JointState(name=list(self._joints), effort=effort)
         command.header.stamp = stamp
         self._pub_effort.publish(command)
+        self._delay.sent(t, np.array(effort))
         if self._pub_array is not None:
             self._pub_array.publish(Float64MultiArray(data=effort))
         period = np.nan if self._last_t is None else t - self._last_t
