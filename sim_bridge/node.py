@@ -449,10 +449,11 @@ class SimBridge(Node):
         last, self.rtf_window = self.rtf_window, (now, sim)
         rtf = (sim - last[1]) / (now - last[0]) if last and now > last[0] else math.nan
         running = not (self.holding or self.finished or self.startup is not None)
-        slow = self.mode == "realtime" and running and rtf < SLOW_RTF
+        target = self.pacer.factor
+        slow = self.mode == "realtime" and running and rtf < SLOW_RTF * target
         message = "finished" if self.finished else "running" if running else "waiting"
         if slow:
-            message = f"real-time factor {rtf:.2f}: slower than real time"
+            message = f"real-time factor {rtf:.2f}: slower than its target {target:g}"
         status = DiagnosticStatus(
             level=DiagnosticStatus.WARN if slow else DiagnosticStatus.OK,
             name="vtrack/sim_bridge",
@@ -464,6 +465,7 @@ class SimBridge(Node):
                     ("time_mode", self.mode),
                     ("sim_time_s", f"{sim:.3f}"),
                     ("real_time_factor", f"{rtf:.3f}"),
+                    ("target_real_time_factor", f"{target:g}"),
                     ("slipped_s", f"{self.pacer.slipped:.3f}"),
                     ("lockstep_timeouts", self.lockstep_timeouts),
                     ("actuation_delay_steps", self.delay_steps),

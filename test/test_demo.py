@@ -28,7 +28,7 @@ from vtrack_ros import topics
 from vtrack_ros.analysis.bag import Recording, Series
 from vtrack_ros.core.description import load_description
 from vtrack_ros.core.trajectories import TrajectorySpec, make_trajectory
-from vtrack_ros.demo import EXIT_INTERRUPTED
+from vtrack_ros.demo import EXIT_INTERRUPTED, EXIT_USAGE, REALTIME_NICE, realtime_nice
 from vtrack_ros.demo_nodes import (
     AUTOGROUP,
     autogroup_nice,
@@ -303,3 +303,25 @@ def test_an_autogroup_file_without_a_nice_value_is_no_autogroup() -> None:
     assert autogroup_nice("/autogroup-12 nice -5\n") == -5
     assert autogroup_nice("") is None
     assert autogroup_nice("/autogroup-12 nice x") is None
+
+
+def test_in_realtime_the_simulator_yields_to_the_loop() -> None:
+    """The bridge asks for 10 nice levels below what the loop got: 0 beside a loop at -10, 10
+    beside one that could not be raised (a 2-core AMD EPYC starved the vision node for 0.1 s
+    at a time with the bridge at the loop's priority); others keep 0."""
+    assert realtime_nice("vision", 0) == realtime_nice("controller", 0) == REALTIME_NICE < 0
+    assert realtime_nice("sim_bridge", -10) == 0
+    assert realtime_nice("sim_bridge", 0) == 10
+    assert realtime_nice("recorder", -10) == 0
+
+
+@pytest.mark.parametrize("args", [["--real-time-factor", "0.5"],
+                                  ["--realtime", "--real-time-factor", "1.5"],
+                                  ["--realtime", "--real-time-factor", "0"]])  # fmt: skip
+def test_a_real_time_factor_needs_realtime_and_a_value_up_to_1(args, tmp_path: Path) -> None:
+    out = subprocess.run(
+        [sys.executable, "-m", "vtrack_ros.cli", "demo", "--out", str(tmp_path), *args],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert out.returncode == EXIT_USAGE, out.stderr
+    assert "--real-time-factor needs --realtime and a value in (0, 1]" in out.stderr

@@ -76,7 +76,8 @@ PARAMS = (
           "it arrived: the wait for its feature, the timer's phase, a late step; or the clock's "
           "time since its stamp if larger; at most max_prediction in all) to `prediction`, "
           "which is then the fixed part (transport, compute): for a bridge or driver that "
-          "applies a command when it arrives", **STRUCTURE),
+          "applies a command when it arrives; the delay seen in the joint states' effort echo "
+          "of the commands instead where that is longer", **STRUCTURE),
     Param("max_prediction", 0.05, "bound on the measured prediction [s]", min=0.0, max=1.0),
     Param("limit_margin", G.limit_margin, "joint limits: closest approach [rad]; a joint within "
           "twice this is held there and reported (WARN)", min=0.0),
