@@ -2,9 +2,10 @@
 (SIGSTOP, 0.3 s wall, SIGCONT of its process group) while the arm tracks the circle.
 
 The bridge paces sim time at a real-time factor of 0.5 (0.3 s wall is 0.15 s of sim time):
-on a 2-core AMD EPYC the loop at 1x with the test harness beside it was one that sometimes
-did not track at all (5 of 12 runs not converged before the stall or off by > 2 px later),
-so the stall handling was not what was tested; at 0.5, 6 of 6 runs tracked at 0.22-0.34 px.
+on a 2-core AMD EPYC the loop at 1x with the test harness beside it often did not track
+(of 10 runs 6 failed: 2 not converged before the stall, 1 diverged, 2 more than 2 px off
+seconds after the resume, 1 back only after 0.44 s), so the stall handling was not what was
+tested; at 0.5, 6 of 6 runs passed, tracking at 0.22-0.34 px before the stall.
 
 Time mode: the bridge in ``realtime`` (sim time paced to the wall clock, /clock), the controller
 on its own timer (``sync_inputs: false``, as with a hardware driver). In lockstep a stalled
