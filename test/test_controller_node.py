@@ -356,13 +356,15 @@ def holds(peer: Peer, executor: SingleThreadedExecutor, count: int) -> list[str]
 
 @pytest.mark.timeout(60)
 def test_timer_mode_rate_hold_on_lost_target_and_stale_joints_and_recovery(context) -> None:
-    """Wall time, 50 Hz timer: the inputs come and go; the states follow."""
+    """Wall time, 50 Hz timer: the inputs come and go; the states follow. Timeouts 0.25 s:
+    with 0.1 s a pause of the test process on the slower CI machine (the AMD EPYC) once left
+    the node in hold after a second of fresh inputs."""
     rate = 50.0
     node, peer, executor = start(
         context,
         rate_hz=rate,
-        feature_timeout=0.1,
-        joint_state_timeout=0.1,
+        feature_timeout=0.25,
+        joint_state_timeout=0.25,
         intrinsics=[2182.0, 2186.0, 340.0, 199.0],
         image_size=[640.0, 400.0],
         use_camera_info=False,
@@ -388,7 +390,7 @@ def test_timer_mode_rate_hold_on_lost_target_and_stale_joints_and_recovery(conte
     assert len(stamps) >= 0.5 * rate * 1.0  # at the rate (generously: 2 busy cores)
     assert np.median(np.diff(stamps)) == pytest.approx(1 / rate, rel=0.2)
 
-    feed(0.4, True, False)  # the target is lost
+    feed(0.6, True, False)  # the target is lost
     assert node.supervisor.state.value == "hold"
     # why it went to hold (the reason now may since be a late joint state on a busy machine:
     # a 0.1 s spin pause made it "joint states stale" in one CI run)
@@ -399,15 +401,15 @@ def test_timer_mode_rate_hold_on_lost_target_and_stale_joints_and_recovery(conte
     gravity = ROBOT.gravity_regressor(q) @ node.controller.phi_hat
     np.testing.assert_allclose(peer.efforts[-1].effort, gravity, atol=1e-12)
 
-    feed(0.3, True, True)
+    feed(0.5, True, True)
     assert node.supervisor.state.value == "tracking"
-    feed(0.4, False, True)  # joint states stop
+    feed(0.6, False, True)  # joint states stop
     assert node.supervisor.state.value == "hold"
     assert "joint states stale" in holds(peer, executor, 2)[1]
     n = len(peer.efforts)
     feed(0.1, False, True)
     assert len(peer.efforts) > n
-    feed(0.3, True, True)
+    feed(0.5, True, True)
     assert node.supervisor.state.value == "tracking"
     assert spin_until(executor, lambda: len(peer.events()) >= 5, 2.0)
     events = [e.split(":")[0] for e in peer.events()]
