@@ -37,3 +37,31 @@ def test_objects_of_the_start_up_are_frozen_before_the_spin(ros_env) -> None:
     assert counts["before"] == "0", out.stderr
     # measured: 31 800 objects frozen (rclpy, numpy and the probe node)
     assert int(counts["frozen"]) > 16_000, out.stderr
+
+
+STOP_PROBE = """
+import threading, time
+from rclpy.node import Node
+from vtrack_ros.nodes import runtime
+
+# what a SIGINT that rclpy's handler did not turn into the end of the spin leaves: only the
+# Python-level handler's flag (a node with nothing to wake its wait, as the idle vision node)
+threading.Timer(0.5, runtime._no_keyboard_interrupt, (2, None)).start()
+start = time.monotonic()
+status = runtime.run(lambda: Node("idle_probe"), ["probe"])
+print("exited", status, round(time.monotonic() - start, 2), flush=True)
+"""
+
+
+def test_the_stop_flag_ends_a_spin_that_nothing_wakes(ros_env) -> None:
+    """In CI an idle vision node was still in the executor's wait 10 s after SIGINT; the spin
+    now wakes every WAKE s and ends once the Python-level handler ran (here without rclpy's
+    handler having seen a signal: before the fix this spun for ever)."""
+    out = subprocess.run(
+        [sys.executable, "-c", STOP_PROBE], env={**os.environ, **ros_env}, capture_output=True,
+        text=True,
+        timeout=30,
+    )  # fmt: skip
+    words = out.stdout.split()
+    assert words[:2] == ["exited", "0"], (out.stdout, out.stderr)
+    assert float(words[2]) < 2.0  # measured 0.7-0.9 s (0.5 s, a wake, the linger)

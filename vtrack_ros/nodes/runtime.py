@@ -8,6 +8,7 @@ import os
 import re
 import signal
 import sys
+import threading
 import time
 from collections.abc import Callable, Mapping
 
@@ -67,8 +68,17 @@ LINGER = 0.15
 SHUTDOWN_LIMIT = 20.0
 
 
+# s: the longest the spin waits without looking at the stop flag. In CI a vision node was
+# still in the executor's wait 10 s after SIGINT (its stack dump), with no message to wake it:
+# rclpy's handler had not ended the spin; the flag set by the Python-level handler does.
+WAKE = 0.2
+_stop = threading.Event()
+
+
 def _no_keyboard_interrupt(signum: int, frame: object) -> None:
-    """Python-level SIGINT/SIGTERM handler under rclpy's: does nothing (see :func:`run`)."""
+    """Python-level SIGINT/SIGTERM handler under rclpy's: no KeyboardInterrupt (see
+    :func:`run`), only the stop flag the spin loop checks every ``WAKE`` s."""
+    _stop.set()
 
 
 def run(make_node: Callable[[], Node], argv: list[str] | None = None) -> int:
@@ -107,7 +117,10 @@ def run(make_node: Callable[[], Node], argv: list[str] | None = None) -> int:
     try:
         node = make_node()
         freeze_startup_objects()
-        rclpy.spin(node)
+        executor = rclpy.get_global_executor()  # as rclpy.spin, but never waiting unbounded
+        executor.add_node(node)
+        while executor.context.ok() and not _stop.is_set():
+            executor.spin_once(timeout_sec=WAKE)
     except ParameterError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
