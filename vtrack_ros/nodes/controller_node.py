@@ -106,7 +106,8 @@ class ControllerNode(Node):
         )  # fmt: skip
         self._compute: list[float] = []
         self._horizons: list[float] = []  # measured predictions since the last report [s]
-        self._delay = DelayEstimator(p["max_prediction"])  # from the joint states' efforts
+        # the delay in the joint states' effort echo: only for prediction_measured (read-only)
+        self._delay = DelayEstimator(p["max_prediction"]) if p["prediction_measured"] else None
         self._at_limit: list[str] = []  # joints held at a position limit in the last step
         # the last event and its stamp [s], repeated in every report: an event message
         # published before a late subscriber (a restarted process, a recorder) matched is lost
@@ -253,9 +254,10 @@ class ControllerNode(Node):
             return
         self._joint_stamp = seconds(msg.header.stamp)
         self._joint = (*sample, self._now())
-        effort = effort_sample(msg.name, msg.effort, self._joints)
-        if effort is not None:
-            self._delay.observe(self._joint_stamp, effort)
+        if self._delay is not None:
+            effort = effort_sample(msg.name, msg.effort, self._joints)
+            if effort is not None:
+                self._delay.observe(self._joint_stamp, effort)
         self._joint_wall = time.monotonic()
         self._stalled = False
         behind = self._now() - self._joint_stamp
@@ -573,7 +575,8 @@ class ControllerNode(Node):
         command = JointState(name=list(self._joints), effort=effort)
         command.header.stamp = stamp
         self._pub_effort.publish(command)
-        self._delay.sent(t, np.array(effort))
+        if self._delay is not None:
+            self._delay.sent(t, np.array(effort))
         if self._pub_array is not None:
             self._pub_array.publish(Float64MultiArray(data=effort))
         period = np.nan if self._last_t is None else t - self._last_t
