@@ -67,7 +67,8 @@ DEMO = "demo (monitor)"
 SPY_RATE = 100  # samples/s
 # category -> what it holds; the order of the table's columns
 CATEGORIES = {
-    "wait": "executor: building and waiting on the wait set (rclpy executors.py, Python)",
+    "wait": "executor: building and waiting on the wait set (rclpy executors.py, Python), or "
+    "in the EventsExecutor's spin (C++)",
     "executor": "executor: dispatch, tasks, timers, guard conditions (rclpy, Python)",
     "take": "take + deserialise a message (rmw, typesupport, Python message objects)",
     "publish": "publish: serialise + DDS write (called from our code)",
@@ -97,6 +98,12 @@ def category(stack: list[tuple[str, str]]) -> str | None:
                 return "take"
             if "wait_for_ready_callbacks" in name:
                 return "wait"
+    if (
+        stack
+        and stack[-1][0].rpartition(".")[2] == "run"
+        and stack[-1][1].endswith("vtrack_ros/nodes/runtime.py")
+    ):
+        return "wait"  # in the spin_once of a C++ executor (EventsExecutor): no Python frame
     for _func, file in reversed(stack):
         if "/msg/_" in file:
             return "messages"

@@ -17,7 +17,7 @@ from sim_bridge.world import RENDERERS, ImageOptions, WorldConfig
 from vtrack_ros import topics
 from vtrack_ros.core.camera import hand_eye_pose
 from vtrack_ros.core.trajectories import KINDS, TrajectorySpec, make_trajectory
-from vtrack_ros.nodes.params import Param, ParameterError
+from vtrack_ros.nodes.params import EXECUTOR, Param, ParameterError
 from vtrack_ros.paths import config_path
 
 PARAMS = (
@@ -187,6 +187,7 @@ PARAMS = (
         "rgb8, or bayer_rggb8 (a raw camera's mosaic: a third of the bytes)",
         choices=ENCODINGS,
     ),
+    EXECUTOR,
 )
 
 

@@ -31,6 +31,7 @@ from vtrack_ros.core.trajectories import TrajectorySpec, make_trajectory
 from vtrack_ros.demo import EXIT_INTERRUPTED, EXIT_USAGE, REALTIME_NICE, realtime_nice
 from vtrack_ros.demo_nodes import (
     AUTOGROUP,
+    Monitor,
     autogroup_nice,
     child_setup,
     free_domain,
@@ -325,3 +326,57 @@ def test_a_real_time_factor_needs_realtime_and_a_value_up_to_1(args, tmp_path: P
     )  # fmt: skip
     assert out.returncode == EXIT_USAGE, out.stderr
     assert "--real-time-factor needs --realtime and a value in (0, 1]" in out.stderr
+
+
+@pytest.mark.timeout(30)
+def test_the_monitor_reads_the_newest_image_error_at_its_reception_time(context) -> None:
+    """The demo's monitor takes image errors when it polls, not by a callback each (issue 15:
+    1.0 -> 0.3 ms of its CPU per period), and times each by its reception: a sample taken
+    0.5 s after it came still counts where it came. Two errors 1 sim s apart, published 0.3
+    wall s apart, are a real-time factor of 1/0.3 whatever the poll times (0.05 s, 0.5 s)."""
+    from geometry_msgs.msg import Vector3Stamped
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    monitor = Monitor(context)
+    peer = Node("error_peer", context=context)
+    pub = peer.create_publisher(
+        Vector3Stamped,
+        topics.IMAGE_ERROR,
+        QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE),
+    )
+    try:
+        deadline = time.monotonic() + 10
+        while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+            time.sleep(0.01)
+
+        def error(t: float, x: float, y: float) -> Vector3Stamped:
+            msg = Vector3Stamped()
+            msg.header.stamp.sec, msg.header.stamp.nanosec = int(t), round(t % 1 * 1e9)
+            msg.vector.x, msg.vector.y = x, y
+            return msg
+
+        def poll_until(t: float) -> None:
+            end = time.monotonic() + 5
+            while monitor.error_stamp != t and time.monotonic() < end:
+                time.sleep(0.01)
+                monitor.poll()
+
+        pub.publish(error(1.0, 0.0, 1.0))
+        time.sleep(0.05)
+        poll_until(1.0)
+        time.sleep(0.25)
+        pub.publish(error(2.0, 3.0, 4.0))
+        time.sleep(0.5)
+        poll_until(2.0)
+        assert (monitor.sim_time, monitor.error_px) == (2.0, 5.0)
+        # measured 3.21 (0.311 s between the receptions, 3 runs); on poll times it is 1.3
+        assert 2.5 < monitor.real_time_factor() < 3.4
+        for k in range(1, 6):  # depth 1: the newest is what one poll shows
+            pub.publish(error(2.0 + 0.1 * k, 0.0, 1.0))
+        time.sleep(0.1)
+        monitor.poll()
+        assert (monitor.error_stamp, monitor.error_px) == (2.5, 1.0)
+    finally:
+        monitor.destroy_node()
+        peer.destroy_node()

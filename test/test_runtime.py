@@ -65,3 +65,29 @@ def test_the_stop_flag_ends_a_spin_that_nothing_wakes(ros_env) -> None:
     words = out.stdout.split()
     assert words[:2] == ["exited", "0"], (out.stdout, out.stderr)
     assert float(words[2]) < 2.0  # measured 0.7-0.9 s (0.5 s, a wake, the linger)
+
+
+def test_the_executor_parameter_picks_the_executor(context) -> None:
+    """Nodes spin on rclpy's EventsExecutor unless ``executor`` says single_threaded; a value
+    that names neither is refused naming the parameter (issue 15)."""
+    import pytest
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+
+    from vtrack_ros.nodes.params import EXECUTOR, ParameterError, declare
+    from vtrack_ros.nodes.runtime import make_executor
+
+    def node(name: str, value: str | None) -> Node:
+        over = [] if value is None else [Parameter("executor", value=value)]
+        n = Node(name, context=context, parameter_overrides=over)
+        declare(n, (EXECUTOR,))
+        return n
+
+    events = make_executor(node("events_node", None))
+    assert isinstance(events, _rclpy.EventsExecutor)
+    assert isinstance(make_executor(node("single_node", "single_threaded")), SingleThreadedExecutor)
+    assert not isinstance(events, SingleThreadedExecutor)
+    with pytest.raises(ParameterError, match="parameter 'executor'"):
+        node("bad_node", "multi_threaded")

@@ -253,3 +253,20 @@ def test_bad_parameters_stop_the_node_naming_them(processes) -> None:
     for name, proc in cases.items():
         assert proc.wait(30) == 2
         assert "error:" in processes.log(proc) and name in processes.log(proc)
+
+
+@pytest.mark.parametrize("threads", [1, 0])
+def test_opencv_threads_sets_the_pool_of_the_process(context, threads: int) -> None:
+    """OpenCV's pool (a thread per core by default) cost the vision node 1.2 of 5.3 ms of CPU
+    per period for small windows; by default the node's own thread does the work (issue 15).
+    0 gives OpenCV's default back."""
+    default = cv2.getNumThreads()
+    cv2.setNumThreads(-1)
+    everyone = cv2.getNumThreads()
+    try:
+        over = [Parameter("opencv_threads", value=threads)]
+        vision = VisionNode(context=context, parameter_overrides=over)
+        assert cv2.getNumThreads() == (threads or everyone)
+        vision.destroy_node()
+    finally:
+        cv2.setNumThreads(default)

@@ -438,6 +438,7 @@ class Session:
             if time.monotonic() > deadline:
                 return "timeout"
             self.executor.spin_once(timeout_sec=0.05)
+            monitor.poll()
             if time.monotonic() < shown + PROGRESS_PERIOD:
                 continue
             shown = time.monotonic()

@@ -248,7 +248,15 @@ def missing_for_start(
 class Monitor(Node):
     """Watches the run: sim time and |Δy| from the image errors, the bridge's and the
     recorder's /diagnostics. Not /clock: four nodes take it each period already, and a fifth
-    subscription costs the bridge and this process CPU every period."""
+    subscription costs the bridge and this process CPU every period.
+
+    The image errors (100 per sim second) are not a callback each: their subscription, depth
+    1, belongs to a second node that is never spun, and :meth:`poll` (called by the demo's
+    spin loop, every 0.05 s at most) takes the newest. Times of samples are the messages'
+    reception times (wall clock), so the real-time factor does not depend on when they were
+    taken. Measured on 10 s lockstep demos (issue 15; docs/results.md, ``loop-profile-step1``
+    and its baseline): the demo's process 1.0 -> 0.3 ms of CPU per control period.
+    """
 
     def __init__(self, context: Context) -> None:
         super().__init__("vtrack_demo", context=context)
@@ -258,22 +266,38 @@ class Monitor(Node):
         self.error_px = math.nan
         self.error_stamp: float | None = None
         self.recorder: dict[str, str] | None = None  # the recorder's last diagnostic values
-        self.create_subscription(Vector3Stamped, topics.IMAGE_ERROR, self._on_error, 10)
+        self.io = Node(
+            "vtrack_demo_io",
+            context=context,
+            use_global_arguments=False,
+            start_parameter_services=False,
+            enable_rosout=False,
+        )
+        self._errors = self.io.create_subscription(
+            Vector3Stamped, topics.IMAGE_ERROR, lambda _msg: None, 1
+        )
         self.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self._on_diagnostics, 10)
 
-    def _sample(self, sim: float) -> None:
-        now = time.monotonic()
+    def poll(self) -> None:
+        """Take the newest image error, if one came since the last poll."""
+        newest = None
+        with self._errors.handle:
+            while (taken := self._errors.handle.take_message(Vector3Stamped, False)) is not None:
+                newest = taken
+        if newest is not None:
+            msg, info = newest
+            received = info.get("received_timestamp") or time.time_ns()
+            self.started = True
+            self.error_px = math.hypot(msg.vector.x, msg.vector.y)
+            self.error_stamp = seconds(msg.header.stamp)
+            self._sample(1e-9 * received, self.error_stamp)
+
+    def _sample(self, wall: float, sim: float) -> None:
         if self.first is None:
             if sim <= 0:
                 return
-            self.first = (now, sim)
-        self.last = (now, sim)
-
-    def _on_error(self, msg: Vector3Stamped) -> None:
-        self.started = True
-        self.error_px = math.hypot(msg.vector.x, msg.vector.y)
-        self.error_stamp = seconds(msg.header.stamp)
-        self._sample(self.error_stamp)
+            self.first = (wall, sim)
+        self.last = (wall, sim)
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
@@ -281,6 +305,10 @@ class Monitor(Node):
                 self.recorder = {kv.key: kv.value for kv in status.values}
             elif status.name == "vtrack/sim_bridge":
                 self.started = True
+
+    def destroy_node(self) -> None:
+        self.io.destroy_node()
+        super().destroy_node()
 
     @property
     def sim_time(self) -> float:

@@ -155,6 +155,17 @@ class Param:
             raise ValueError(f"got {number:g}")
 
 
+# every node's: read by nodes.runtime.run, which builds the executor after the node
+EXECUTOR = Param(
+    "executor",
+    "events",
+    "rclpy executor spinning the node: events (rclpy.experimental.EventsExecutor, a C++ event "
+    "queue: no Python wait-set pass per message) or single_threaded (rclpy's default)",
+    choices=("events", "single_threaded"),
+    read_only=True,
+)
+
+
 def _kind(default: Any) -> str:
     if isinstance(default, bool):
         return "a boolean"

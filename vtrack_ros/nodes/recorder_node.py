@@ -70,7 +70,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from vtrack_ros import topics
 from vtrack_ros.nodes import markers
-from vtrack_ros.nodes.params import Param, ParameterError, declare
+from vtrack_ros.nodes.params import EXECUTOR, Param, ParameterError, declare
 from vtrack_ros.nodes.runtime import OK, WARN, diagnostic, run
 
 # the package's topics and the controller's RViz markers (not needed by the analysis)
@@ -88,6 +88,7 @@ PARAMS = (
     Param("poll_period", 0.25, "period of looking for new topics [s]", min=0.0, exclusive_min=True),
     Param("flush_period", 1.0, "period of writing to disk [s]", min=0.0, exclusive_min=True),
     Param("diagnostics_period", 1.0, "period of /diagnostics with counts [s]; 0: off", min=0.0),
+    EXECUTOR,
 )
 
 

@@ -15,12 +15,13 @@ from collections.abc import Callable, Mapping
 import rclpy
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.signals import uninstall_signal_handlers
 
-from vtrack_ros.nodes.params import ParameterError
+from vtrack_ros.nodes.params import EXECUTOR, ParameterError
 from vtrack_ros.paths import config_path
 
 RCLError = _rclpy.RCLError
@@ -81,6 +82,21 @@ def _no_keyboard_interrupt(signum: int, frame: object) -> None:
     _stop.set()
 
 
+def make_executor(node: Node) -> Executor:
+    """The executor the node's ``executor`` parameter names (its default where undeclared).
+
+    ``events``: rclpy's EventsExecutor (experimental in Jazzy), which dispatches from a C++
+    event queue. rclpy's SingleThreadedExecutor rebuilds a wait set in Python on every wake
+    (each subscription, timer, parameter service and guard condition of the node): the
+    largest item of the controller's CPU (2.8 of 6.2 ms per period, docs/results.md
+    ``loop-profile-epyc``). The whole test suite passes with either.
+    """
+    kind = node.get_parameter(EXECUTOR.name).value if node.has_parameter(EXECUTOR.name) else None
+    if (kind or EXECUTOR.default) == "events":
+        return EventsExecutor(context=node.context)
+    return SingleThreadedExecutor(context=node.context)
+
+
 def run(make_node: Callable[[], Node], argv: list[str] | None = None) -> int:
     """Init rclpy with ``argv`` (``--ros-args`` included), build the node and spin it.
 
@@ -117,7 +133,7 @@ def run(make_node: Callable[[], Node], argv: list[str] | None = None) -> int:
     try:
         node = make_node()
         freeze_startup_objects()
-        executor = rclpy.get_global_executor()  # as rclpy.spin, but never waiting unbounded
+        executor = make_executor(node)  # spun as rclpy.spin does, but never waiting unbounded
         executor.add_node(node)
         while executor.context.ok() and not _stop.is_set():
             executor.spin_once(timeout_sec=WAKE)

@@ -32,7 +32,7 @@ from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 
 from vtrack_ros import topics
-from vtrack_ros.nodes.params import Param, ParameterError, declare, watch
+from vtrack_ros.nodes.params import EXECUTOR, Param, ParameterError, declare, watch
 from vtrack_ros.nodes.runtime import ERROR, OK, WARN, diagnostic, run
 from vtrack_ros.vision.cdr import RawImage, camera_info_size, parse_image
 from vtrack_ros.vision.detector import METHODS, Detection, Detector, DetectorConfig, Window
@@ -74,6 +74,15 @@ PARAMS = (
     ),
     Param("publish_debug_image", False, "publish the image with the detection drawn"),
     Param(
+        "opencv_threads",
+        1,
+        "OpenCV worker threads (cv2.setNumThreads); 1: none, the node's thread does the work "
+        "(cheapest for the detector's window); 0: OpenCV's default, one per core",
+        min=0,
+        max=64,
+        read_only=True,
+    ),
+    Param(
         "diagnostics_period",
         1.0,
         "period of /diagnostics [s]",
@@ -81,6 +90,7 @@ PARAMS = (
         exclusive_min=True,
         read_only=True,
     ),
+    EXECUTOR,
 )
 
 
@@ -112,6 +122,9 @@ class VisionNode(Node):
         """``kwargs`` go to :class:`rclpy.node.Node` (e.g. ``parameter_overrides`` in tests)."""
         super().__init__("vision", **kwargs)
         self._values = declare(self, PARAMS)
+        # process-wide; OpenCV's pool (a thread per core) woke for each small window and cost
+        # more CPU than it saved: 1.2 of 5.3 ms per period in its worker (issue 15)
+        cv2.setNumThreads(self._values["opencv_threads"] or -1)  # -1: OpenCV's default
         self._configure(self._values)
         watch(self, PARAMS, self._on_change)
         v = self._values
