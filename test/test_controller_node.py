@@ -515,7 +515,7 @@ def test_lockstep_first_period_at_t_0_tracks_and_publishes_its_state(context) ->
     """The bridge's first period is stamped 0 and its camera_info may be taken after that
     period's joint state and feature: the step waits for it (up to sync_wait) and tracks like
     every other, with the state topics and the gains derived from its q."""
-    node, peer, executor = start(context, **LOCKSTEP)
+    node, peer, executor = start(context, **LOCKSTEP, markers_decimation=1)
     drive = Lockstep(node, peer, executor)
     q, qd, y = motion(0.0)
     drive.clock(0.0)
@@ -572,16 +572,32 @@ def test_lockstep_joint_at_its_limit_is_reported_warn_while_tracking(context) ->
 
 @pytest.mark.timeout(60)
 def test_lockstep_state_decimation_publishes_the_state_every_nth_period(context) -> None:
-    node, peer, executor, drive = started_with_camera(context, 0.99, **LOCKSTEP, state_decimation=3)
+    """State topics every 3rd period, markers with every 2nd of those; the markers' true
+    target is the newest ground truth, taken when markers go out (no callback of its own)."""
+    node, peer, executor, drive = started_with_camera(
+        context, 0.99, **LOCKSTEP, state_decimation=3, markers_decimation=2
+    )
+    truth = peer.node.create_publisher(PointStamped, topics.GROUND_TRUTH, 10)
+    assert spin_until(executor, lambda: truth.get_subscription_count() > 0, 5.0)
     for k in range(7):
         t = 1.0 + 0.01 * k
+        point = PointStamped()
+        point.point.x, point.point.y, point.point.z = 0.1 * k, 0.2, 0.3
+        truth.publish(point)
+        spin_until(executor, lambda: False, 0.02)
         drive.step(t, *motion(t))
     outputs = (peer.errors, peer.phi, peer.markers)
-    assert spin_until(executor, lambda: all(len(o) >= 3 for o in outputs), 5.0)
+    assert spin_until(executor, lambda: all(len(o) >= 2 for o in outputs), 5.0)
     spin_until(executor, lambda: False, 0.2)  # nothing more comes
     assert len(peer.efforts) == 7 and node.counts["steps"] == 7  # every period commanded
     assert [ns(e) for e in peer.errors] == [1_000_000_000, 1_030_000_000, 1_060_000_000]
-    assert len(peer.phi) == 3 and len(peer.markers) == 3
+    assert len(peer.phi) == 3
+    assert [ns(m.markers[0]) for m in peer.markers] == [1_000_000_000, 1_060_000_000]
+    targets = [
+        [(m.pose.position.x, m.pose.position.y) for m in a.markers if m.ns == markers.TARGET]
+        for a in peer.markers
+    ]
+    assert targets == [[(0.0, 0.2)], [(pytest.approx(0.6), 0.2)]]
 
 
 @pytest.mark.timeout(60)

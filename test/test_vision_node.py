@@ -9,6 +9,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -145,9 +146,12 @@ def test_features_carry_the_image_stamps_and_bad_images_are_dropped(context) -> 
 
 
 @pytest.mark.timeout(60)
-def test_camera_info_is_taken_at_each_image_and_used_to_undistort(context) -> None:
+@pytest.mark.parametrize("kind", ["single_threaded", "events"])
+def test_camera_info_is_taken_at_each_image_and_used_to_undistort(context, kind: str) -> None:
     """camera_info is not run by the executor (issue 15): the node takes the latest at each
-    image; a new one (here: distortion added) is used from the next image on."""
+    image; a new one (here: distortion added) is used from the next image on. With either
+    executor: the EventsExecutor ran a callback group that refuses to run anything (the first
+    way of polling), its callback consumed each camera_info and nothing was undistorted."""
     overrides = [
         Parameter("undistort", value=True),
         Parameter("image_reliability", value="reliable"),
@@ -155,7 +159,11 @@ def test_camera_info_is_taken_at_each_image_and_used_to_undistort(context) -> No
     vision = VisionNode(context=context, parameter_overrides=overrides)
     peer = Peer(context)
     info_pub = peer.node.create_publisher(CameraInfo, topics.CAMERA_INFO, RELIABLE)
-    executor = SingleThreadedExecutor(context=context)
+    executor = (
+        EventsExecutor(context=context)
+        if kind == "events"
+        else SingleThreadedExecutor(context=context)
+    )
     executor.add_node(vision)
     executor.add_node(peer.node)
     k = [2182.0, 0.0, 340.0, 0.0, 2186.0, 199.0, 0.0, 0.0, 1.0]

@@ -29,7 +29,13 @@ from rclpy.context import Context
 from rclpy.node import Node
 
 from vtrack_ros import topics
-from vtrack_ros.nodes.runtime import seconds, use_default_dds_profile
+from vtrack_ros.nodes.runtime import (
+    polled,
+    seconds,
+    side_node,
+    take_newest,
+    use_default_dds_profile,
+)
 
 STOP_ORDER = (("sim_bridge",), ("controller", "vision"), ("recorder",))
 STOP_TIMEOUT = 10.0  # wall s between SIGINT and SIGKILL
@@ -266,24 +272,13 @@ class Monitor(Node):
         self.error_px = math.nan
         self.error_stamp: float | None = None
         self.recorder: dict[str, str] | None = None  # the recorder's last diagnostic values
-        self.io = Node(
-            "vtrack_demo_io",
-            context=context,
-            use_global_arguments=False,
-            start_parameter_services=False,
-            enable_rosout=False,
-        )
-        self._errors = self.io.create_subscription(
-            Vector3Stamped, topics.IMAGE_ERROR, lambda _msg: None, 1
-        )
+        self.io = side_node(self)
+        self._errors = polled(self, self.io, Vector3Stamped, topics.IMAGE_ERROR, 1)
         self.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self._on_diagnostics, 10)
 
     def poll(self) -> None:
         """Take the newest image error, if one came since the last poll."""
-        newest = None
-        with self._errors.handle:
-            while (taken := self._errors.handle.take_message(Vector3Stamped, False)) is not None:
-                newest = taken
+        newest = take_newest(self._errors)
         if newest is not None:
             msg, info = newest
             received = info.get("received_timestamp") or time.time_ns()

@@ -55,7 +55,17 @@ from vtrack_ros.core.supervisor import (
 from vtrack_ros.nodes import markers
 from vtrack_ros.nodes.controller_params import LIMITS, PARAMS, gains_from, hand_eye, load_robot
 from vtrack_ros.nodes.params import ParameterError, declare, watch
-from vtrack_ros.nodes.runtime import ERROR, OK, WARN, diagnostic, run, seconds
+from vtrack_ros.nodes.runtime import (
+    ERROR,
+    OK,
+    WARN,
+    diagnostic,
+    polled,
+    run,
+    seconds,
+    side_node,
+    take_newest,
+)
 
 THROTTLE = 2.0  # s between repeated warnings
 FIRST_WAIT = 10  # sync: the first step waits up to this many sync_wait for its inputs
@@ -133,8 +143,14 @@ class ControllerNode(Node):
         self._pub_diag = pub(DiagnosticArray, topics.DIAGNOSTICS, 10)
         self._pub_markers = pub(MarkerArray, markers.TOPIC, 10) if p["publish_markers"] else None
         self._truth: np.ndarray | None = None  # (3,) base frame, from a simulator
-        if self._pub_markers is not None:
-            self.create_subscription(PointStamped, topics.GROUND_TRUTH, self._on_truth, 10)
+        # the markers' true target: the newest, taken when markers go out (not a callback
+        # each period)
+        self._side = side_node(self)
+        self._truth_sub = (
+            polled(self, self._side, PointStamped, topics.GROUND_TRUTH, 1)
+            if self._pub_markers is not None
+            else None
+        )
         self.create_subscription(JointState, topics.JOINT_STATES, self._on_joint_state, 10)
         self._feature_sub = self.create_subscription(
             PointStamped, topics.FEATURE, self._on_feature, 10
@@ -300,9 +316,6 @@ class ControllerNode(Node):
             self._seen = max(self._seen, t)
         if self._sync_ready():
             self._answer_pending()
-
-    def _on_truth(self, msg: PointStamped) -> None:
-        self._truth = np.array([msg.point.x, msg.point.y, msg.point.z])
 
     def _on_camera_info(self, msg: CameraInfo) -> None:
         if self.camera_ready:
@@ -607,11 +620,20 @@ class ControllerNode(Node):
         x = PointStamped(point=Point(x=result.x_hat[0], y=result.x_hat[1], z=result.x_hat[2]))
         x.header.stamp, x.header.frame_id = stamp, self._base_frame
         self._pub_object.publish(x)
-        if self._pub_markers is not None and self._joint is not None:
+        states = (self._published - 1) // self._p["state_decimation"]
+        if (
+            self._pub_markers is not None
+            and self._joint is not None
+            and states % self._p["markers_decimation"] == 0
+        ):
             self._publish_markers(stamp, self._joint[0], result)
 
     def _publish_markers(self, stamp: Any, q: np.ndarray, result: StepResult) -> None:
         """x̂, the true target (if known) and the line of sight through this step's feature."""
+        taken = take_newest(self._truth_sub)
+        if taken is not None:
+            p = taken[0].point
+            self._truth = np.array([p.x, p.y, p.z])
         cam = self.controller.camera
         T_e, _ = self.robot.kinematics(q)
         K = cam.K
@@ -623,6 +645,10 @@ class ControllerNode(Node):
                 ray_length=2.0 * result.z_hat,
             )
         )  # fmt: skip
+
+    def destroy_node(self) -> None:
+        self._side.destroy_node()
+        super().destroy_node()
 
     def _report(self, event: str | None = None) -> None:
         """/diagnostics: state, counts, compute time since the last report; also on events.

@@ -129,6 +129,10 @@ PARAMS = (
     Param("publish_markers", True, "publish /vtrack/markers (x̂, the true target when "
           "/vtrack/ground_truth/object has it, the line of sight) for RViz/Foxglove",
           **STRUCTURE),
+    Param("markers_decimation", 4, "publish /vtrack/markers with every Nth publication of the "
+          "state topics only (4: 25 Hz of a 100 Hz loop; RViz draws at 30 Hz at most, and a "
+          "MarkerArray each period was 0.5 ms of the controller's 6 ms of CPU per period)",
+          min=1, max=1000, **STRUCTURE),
     Param("sync_inputs", False, "step on each joint state (bridge lockstep) instead of a timer",
           **STRUCTURE),
     Param("sync_wait", 0.05, "sync: wall s to wait for the feature of a joint state's stamp; "

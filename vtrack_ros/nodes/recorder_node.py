@@ -71,7 +71,7 @@ from rosbags.typesys import Stores, get_typestore
 from vtrack_ros import topics
 from vtrack_ros.nodes import markers
 from vtrack_ros.nodes.params import EXECUTOR, Param, ParameterError, declare
-from vtrack_ros.nodes.runtime import OK, WARN, diagnostic, run
+from vtrack_ros.nodes.runtime import OK, WARN, diagnostic, polled, run, side_node
 
 # the package's topics and the controller's RViz markers (not needed by the analysis)
 RECORDED = (*topics.RECORDED, markers.TOPIC)
@@ -188,17 +188,7 @@ class Recorder(Node):
         self.skipped: set[str] = set()
         self.topics: dict[str, Recorded] = {}
         self.last_drain = (time.time_ns(), self.get_clock().now().nanoseconds)  # (wall, node) ns
-        # holds the subscriptions; never spun, so no executor callback per message. Without the
-        # process-wide arguments: a ``-r __node:=recorder`` (as ``ros2 launch`` gives) would
-        # name it ``recorder`` too; topic remaps reach it through resolve_topic_name instead.
-        self.io = Node(
-            f"{self.get_name()}_io",
-            namespace=self.get_namespace(),
-            context=self.context,
-            use_global_arguments=False,
-            start_parameter_services=False,
-            enable_rosout=False,
-        )
+        self.io = side_node(self)  # holds the subscriptions: no executor callback per message
         for topic in self.wanted:  # known types: subscribed before their publishers exist
             if topic in KNOWN_TYPES:
                 self.subscribe(topic, KNOWN_TYPES[topic], [])
@@ -251,8 +241,7 @@ class Recorder(Node):
             return
         offered = [p.qos_profile for p in publishers if p.topic_type == msgtype]
         qos = subscription_qos(offered, self.p["queue_depth"])
-        name = self.resolve_topic_name(topic)  # with this node's remaps (the io node has none)
-        sub = self.io.create_subscription(cls, name, lambda _: None, qos, raw=True)
+        sub = polled(self, self.io, cls, topic, qos, raw=True)
         self.topics[topic] = Recorded(msgtype, sub, qos, publishers)
 
     def connect(self, topic: str, rec: Recorded) -> Connection:

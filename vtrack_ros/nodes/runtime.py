@@ -11,6 +11,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Mapping
+from typing import Any
 
 import rclpy
 from builtin_interfaces.msg import Time as TimeMsg
@@ -19,6 +20,7 @@ from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedE
 from rclpy.experimental import EventsExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
+from rclpy.qos import QoSProfile
 from rclpy.signals import uninstall_signal_handlers
 
 from vtrack_ros.nodes.params import EXECUTOR, ParameterError
@@ -157,6 +159,49 @@ def run(make_node: Callable[[], Node], argv: list[str] | None = None) -> int:
         rclpy.try_shutdown()
         faulthandler.cancel_dump_traceback_later()
     return 0
+
+
+def side_node(node: Node) -> Node:
+    """A companion of ``node`` (``<name>_io``, same context) that no executor spins.
+
+    Subscriptions on it (:func:`polled`) are never run by an executor: their owner takes
+    their messages when it needs them (:func:`take_newest`, the recorder's drain), which
+    costs no executor wake and no callback per message. (A callback group that refuses to
+    run, the first way of doing this, holds only under rclpy's Python executors; the
+    EventsExecutor ran its callback, and the vision node lost every camera_info.) Without
+    the process-wide arguments: a ``-r __node:=x`` (as ``ros2 launch`` gives) would name it
+    ``x`` too; :func:`polled` resolves topics with ``node``'s remaps instead.
+    """
+    return Node(
+        f"{node.get_name()}_io",
+        namespace=node.get_namespace(),
+        context=node.context,
+        use_global_arguments=False,
+        start_parameter_services=False,
+        enable_rosout=False,
+    )
+
+
+def _never(_msg: Any) -> None:
+    """The callback of a :func:`polled` subscription (no executor runs it)."""
+
+
+def polled(
+    node: Node, side: Node, msg_type: type, topic: str, qos: QoSProfile | int, raw: bool = False
+) -> Any:
+    """A subscription of ``side`` (:func:`side_node` of ``node``) to ``topic`` as ``node``
+    resolves it (its namespace and remaps)."""
+    return side.create_subscription(msg_type, node.resolve_topic_name(topic), _never, qos, raw=raw)
+
+
+def take_newest(subscription: Any, raw: bool = False) -> tuple[Any, dict] | None:
+    """Take every message the subscription holds; the newest as (message or its bytes with
+    ``raw``, info with ``received_timestamp`` [wall ns]), or None when none came."""
+    newest = None
+    with subscription.handle:  # rclpy's own way of taking a message (executors.py)
+        while (taken := subscription.handle.take_message(subscription.msg_type, raw)) is not None:
+            newest = taken
+    return newest
 
 
 def seconds(stamp: TimeMsg) -> float:

@@ -8,7 +8,7 @@ subscribed, ``/vtrack/debug_image``. The detection itself is :mod:`vtrack_ros.vi
 Cheap per frame (issue 15): both subscriptions take the serialised bytes (``raw=True``); the
 image is a numpy view of them (:mod:`vtrack_ros.vision.cdr`, no deserialisation, no copy).
 camera_info (depth 1) is never run by the executor: the node takes the latest one itself at
-each image (:class:`Polled`), so it costs no wake-up and no wait-set pass of its own; it is
+each image (:func:`~vtrack_ros.nodes.runtime.polled`), so it costs no wake-up of its own; it is
 deserialised only when its bytes change and undistortion needs it.
 """
 
@@ -24,7 +24,6 @@ import numpy as np
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Point, PointStamped
-from rclpy.callback_groups import CallbackGroup
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
@@ -33,7 +32,16 @@ from std_msgs.msg import Header
 
 from vtrack_ros import topics
 from vtrack_ros.nodes.params import EXECUTOR, Param, ParameterError, declare, watch
-from vtrack_ros.nodes.runtime import ERROR, OK, WARN, diagnostic, run
+from vtrack_ros.nodes.runtime import (
+    ERROR,
+    OK,
+    WARN,
+    diagnostic,
+    polled,
+    run,
+    side_node,
+    take_newest,
+)
 from vtrack_ros.vision.cdr import RawImage, camera_info_size, parse_image
 from vtrack_ros.vision.detector import METHODS, Detection, Detector, DetectorConfig, Window
 from vtrack_ros.vision.image import ImageError, from_buffer, to_bgr
@@ -141,9 +149,8 @@ class VisionNode(Node):
         self._debug_pub = self.create_publisher(Image, topics.DEBUG_IMAGE, 2)
         self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
         self.create_subscription(Image, topics.IMAGE, self._on_image, image_qos, raw=True)
-        self._info_sub = self.create_subscription(
-            CameraInfo, topics.CAMERA_INFO, _ignore, 1, callback_group=Polled(), raw=True
-        )
+        self._side = side_node(self)
+        self._info_sub = polled(self, self._side, CameraInfo, topics.CAMERA_INFO, 1, raw=True)
         self.create_timer(v["diagnostics_period"], self._report)
         self._found: bool | None = None  # state of the last frame, for lost/found events
         self._frames = self._hits = self._bad = 0
@@ -165,10 +172,13 @@ class VisionNode(Node):
         self._values = merged
         return None
 
+    def destroy_node(self) -> None:
+        self._side.destroy_node()
+        super().destroy_node()
+
     def _take_info(self) -> None:
         """Take the latest camera_info, if one came; only its size is read, when it changes."""
-        with self._info_sub.handle:  # rclpy's own way of taking a message (executors.py)
-            taken = self._info_sub.handle.take_message(CameraInfo, True)
+        taken = take_newest(self._info_sub, raw=True)
         if taken is None or taken[0] == self._info_raw:
             return
         try:
@@ -294,24 +304,6 @@ class VisionNode(Node):
         else:
             level, text = WARN, "target lost"
         self._diag_pub.publish(diagnostic(self, level, text, values))
-
-
-class Polled(CallbackGroup):
-    """A callback group the executor never waits on nor runs: the node takes its
-    subscriptions' messages itself, when it needs them."""
-
-    def can_execute(self, entity: Any) -> bool:
-        return False
-
-    def beginning_execution(self, entity: Any) -> bool:
-        return False
-
-    def ending_execution(self, entity: Any) -> None:
-        pass
-
-
-def _ignore(_: Any) -> None:
-    """The callback of a :class:`Polled` subscription (never called)."""
 
 
 def _header(img: RawImage) -> Header:
