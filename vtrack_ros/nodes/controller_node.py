@@ -28,15 +28,14 @@ from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import Point, PointStamped, Vector3, Vector3Stamped
+from geometry_msgs.msg import PointStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, JointState
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
-from visualization_msgs.msg import MarkerArray
+from std_msgs.msg import Float64MultiArray
 
 from vtrack_ros import topics
-from vtrack_ros.core.camera import Camera, intrinsic_matrix
+from vtrack_ros.core.camera import Camera
 from vtrack_ros.core.controller import StepResult, TrackingController
 from vtrack_ros.core.delay import DelayEstimator
 from vtrack_ros.core.estimators import FeatureRates
@@ -52,19 +51,26 @@ from vtrack_ros.core.supervisor import (
     joint_sample,
     result_problem,
 )
-from vtrack_ros.nodes import markers
-from vtrack_ros.nodes.controller_params import LIMITS, PARAMS, gains_from, hand_eye, load_robot
+from vtrack_ros.nodes.controller_outputs import StateOutputs
+from vtrack_ros.nodes.controller_params import (
+    LIMITS,
+    PARAMS,
+    camera_from_params,
+    gains_from,
+    hand_eye,
+    initial_phi,
+    load_robot,
+    posture,
+    torque_limit,
+)
 from vtrack_ros.nodes.params import ParameterError, declare, watch
 from vtrack_ros.nodes.runtime import (
     ERROR,
     OK,
     WARN,
     diagnostic,
-    polled,
     run,
     seconds,
-    side_node,
-    take_newest,
 )
 
 THROTTLE = 2.0  # s between repeated warnings
@@ -85,11 +91,13 @@ class ControllerNode(Node):
         self._joints = p["joints"] or self.robot.joint_names
         self._out = [self.robot.joint_names.index(j) for j in self._joints]  # model -> joints
         self._gains = gains_from(p, n, Gains(), self._out)  # prediction: the parameter's
-        self._options = ControllerOptions(p["controller_type"], self._torque_limit(p))
-        self._phi0 = self._initial_phi(p)
+        self._options = ControllerOptions(
+            p["controller_type"], torque_limit(p, self.robot, self._joints)
+        )
+        self._phi0 = initial_phi(p, self.robot)
         self._T_ec = hand_eye(p)
         self._base_frame = p["base_frame"] or self.robot.model.frames[1].name
-        fixed = self._camera_from_params(p)
+        fixed = camera_from_params(p, self._T_ec)
         self.camera_ready = fixed is not None
         self.controller = self._make_controller(fixed or Camera.paper(self._T_ec))
         self.rates = FeatureRates(
@@ -122,7 +130,6 @@ class ControllerNode(Node):
         # the last event and its stamp [s], repeated in every report: an event message
         # published before a late subscriber (a restarted process, a recorder) matched is lost
         self._last_event: tuple[str, str] | None = None
-        self._published = 0  # commands published (state topics every state_decimation-th)
         self._first_waits = 0  # sync_wait expiries while no feature or camera came yet
         self._due = False  # timer: the period's step waits for its joint state
         self._gains_logged = False
@@ -133,24 +140,8 @@ class ControllerNode(Node):
             if p["publish_ros2_control"]
             else None
         )
-        pub = self.create_publisher
-        self._pub_vec = {
-            name: pub(Vector3Stamped, name, 10)
-            for name in (topics.IMAGE_ERROR, topics.S_Y, topics.XI, topics.Z_HAT, topics.TIMING)
-        }
-        self._pub_object = pub(PointStamped, topics.OBJECT_ESTIMATE, 10)
-        self._pub_phi = pub(Float64MultiArray, topics.PHI_HAT, 10)
-        self._pub_diag = pub(DiagnosticArray, topics.DIAGNOSTICS, 10)
-        self._pub_markers = pub(MarkerArray, markers.TOPIC, 10) if p["publish_markers"] else None
-        self._truth: np.ndarray | None = None  # (3,) base frame, from a simulator
-        # the markers' true target: the newest, taken when markers go out (not a callback
-        # each period)
-        self._side = side_node(self)
-        self._truth_sub = (
-            polled(self, self._side, PointStamped, topics.GROUND_TRUTH, 1)
-            if self._pub_markers is not None
-            else None
-        )
+        self._pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
+        self._state = StateOutputs(self, p, self._base_frame)
         self.create_subscription(JointState, topics.JOINT_STATES, self._on_joint_state, 10)
         self._feature_sub = self.create_subscription(
             PointStamped, topics.FEATURE, self._on_feature, 10
@@ -178,62 +169,6 @@ class ControllerNode(Node):
 
     # --- start-up ---------------------------------------------------------------------------
 
-    def _torque_limit(self, p: dict[str, Any]) -> np.ndarray:
-        if not p["torque_limit"]:
-            return self.robot.effort_limit
-        if len(p["torque_limit"]) != self.robot.n:
-            raise ParameterError(
-                f"parameter 'torque_limit': {len(p['torque_limit'])} values for "
-                f"{self.robot.n} joints {self._joints}"
-            )
-        limit = np.empty(self.robot.n)
-        limit[self._out] = p["torque_limit"]
-        return limit
-
-    def _initial_phi(self, p: dict[str, Any]) -> np.ndarray:
-        phi = np.asarray(p["phi0"], dtype=float) if p["phi0"] else self.robot.phi
-        if phi.shape != (self.robot.n_phi,):
-            raise ParameterError(
-                f"parameter 'phi0': {phi.size} values, the model has {self.robot.n_phi}: "
-                + ", ".join(self.robot.phi_names)
-            )
-        return phi * p["phi0_scale"]
-
-    def _camera_from_params(
-        self, p: dict[str, Any], k: np.ndarray | None = None, size: tuple[int, int] | None = None
-    ) -> Camera | None:
-        """The camera from parameters, completed by camera_info's ``k`` (3, 3) and size."""
-        if not p["use_camera_info"]:
-            for name in ("intrinsics", "image_size"):
-                if not p[name]:
-                    raise ParameterError(f"parameter '{name}': needed with use_camera_info false")
-        if p["intrinsics"]:
-            try:
-                intrinsic_matrix(*p["intrinsics"])
-            except ValueError as exc:
-                raise ParameterError(f"parameter 'intrinsics': {exc}") from None
-        fx_fy_cx_cy = p["intrinsics"] or (
-            None if k is None else [k[0, 0], k[1, 1], k[0, 2], k[1, 2]]
-        )
-        wh = [round(v) for v in p["image_size"]] or (None if size is None else list(size))
-        if fx_fy_cx_cy is None or wh is None:
-            return None
-        return Camera.from_intrinsics(*fx_fy_cx_cy, *wh, T_ec=self._T_ec)  # ValueError: bad k
-
-    def _posture(self) -> np.ndarray | None:
-        """q_posture in the model's order, or None (the core takes the first measured q)."""
-        given = self._p["q_posture"]
-        if not given:
-            return None
-        if len(given) != self.robot.n:
-            raise ParameterError(
-                f"parameter 'q_posture': {len(given)} values for {self.robot.n} joints "
-                f"{self._joints}"
-            )
-        q = np.empty(self.robot.n)
-        q[self._out] = given
-        return q
-
     def _make_controller(self, camera: Camera) -> TrackingController:
         y_d = np.asarray(self._p["y_d"], dtype=float) if self._p["y_d"] else None
         controller = TrackingController(
@@ -243,7 +178,7 @@ class ControllerNode(Node):
             self._options,
             self._phi0,
             y_d,
-            self._posture(),
+            posture(self._p, self.robot, self._joints),
         )
         if self._p["x_hat0"]:
             controller.reset(np.asarray(self._p["x_hat0"], dtype=float))
@@ -322,7 +257,7 @@ class ControllerNode(Node):
             return
         k = np.asarray(msg.k, dtype=float).reshape(3, 3)
         try:
-            camera = self._camera_from_params(self._p, k, (msg.width, msg.height))
+            camera = camera_from_params(self._p, self._T_ec, k, (msg.width, msg.height))
         except ValueError as exc:
             self._drop("camera_info", str(exc))
             return
@@ -598,56 +533,19 @@ class ControllerNode(Node):
         self.counts["overruns"] += compute > self._period
         self.counts["late_periods"] += bool(period > 1.5 * self._period)
         self._compute.append(compute)
-        self._published += 1
-        if (self._published - 1) % self._p["state_decimation"]:
-            if result is not None:
-                self.counts["saturated"] += result.saturated
+        if result is not None:
+            self.counts["saturated"] += result.saturated
+        if not self._state.due():
             return
         latest = self.rates.latest
         age = np.nan if latest is None else now - latest[0]
-        vec = self._pub_vec
-        vec[topics.TIMING].publish(_vector(stamp, compute, period, age))
-        phi = Float64MultiArray(data=self.controller.phi_hat.tolist())
-        phi.layout.dim = [MultiArrayDimension(label="phi_hat", size=len(phi.data), stride=1)]
-        self._pub_phi.publish(phi)
-        if result is None:
-            return
-        self.counts["saturated"] += result.saturated
-        vec[topics.IMAGE_ERROR].publish(_vector(stamp, *result.dy))
-        vec[topics.S_Y].publish(_vector(stamp, *result.s_y))
-        vec[topics.XI].publish(_vector(stamp, *result.xi))
-        vec[topics.Z_HAT].publish(_vector(stamp, result.z_hat))
-        x = PointStamped(point=Point(x=result.x_hat[0], y=result.x_hat[1], z=result.x_hat[2]))
-        x.header.stamp, x.header.frame_id = stamp, self._base_frame
-        self._pub_object.publish(x)
-        states = (self._published - 1) // self._p["state_decimation"]
-        if (
-            self._pub_markers is not None
-            and self._joint is not None
-            and states % self._p["markers_decimation"] == 0
-        ):
-            self._publish_markers(stamp, self._joint[0], result)
-
-    def _publish_markers(self, stamp: Any, q: np.ndarray, result: StepResult) -> None:
-        """x̂, the true target (if known) and the line of sight through this step's feature."""
-        taken = take_newest(self._truth_sub)
-        if taken is not None:
-            p = taken[0].point
-            self._truth = np.array([p.x, p.y, p.z])
-        cam = self.controller.camera
-        T_e, _ = self.robot.kinematics(q)
-        K = cam.K
-        y = result.dy + self.controller.y_d
-        ray = markers.feature_ray(T_e @ cam.T_ec, (K[0, 0], K[1, 1], K[0, 2], K[1, 2]), y)
-        self._pub_markers.publish(
-            markers.tracking_markers(
-                self._base_frame, stamp, result.x_hat, self._truth, ray,
-                ray_length=2.0 * result.z_hat,
-            )
-        )  # fmt: skip
+        view = None
+        if self._joint is not None:
+            view = (self.robot, self.controller.camera, self._joint[0], self.controller.y_d)
+        self._state.publish(stamp, (compute, period, age), self.controller.phi_hat, result, view)
 
     def destroy_node(self) -> None:
-        self._side.destroy_node()
+        self._state.destroy()
         super().destroy_node()
 
     def _report(self, event: str | None = None) -> None:
@@ -683,12 +581,6 @@ class ControllerNode(Node):
         if self._at_limit:
             message += f"; at a position limit: {', '.join(self._at_limit)}"
         self._pub_diag.publish(diagnostic(self, level, message, values))
-
-
-def _vector(stamp: Any, x: float, y: float = 0.0, z: float = 0.0) -> Vector3Stamped:
-    msg = Vector3Stamped(vector=Vector3(x=float(x), y=float(y), z=float(z)))
-    msg.header.stamp = stamp
-    return msg
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from vtrack_ros.core.camera import Camera
+from vtrack_ros.core.camera import Camera, intrinsic_matrix
 from vtrack_ros.core.estimators import RATE_ESTIMATORS
 from vtrack_ros.core.gains import CONTROLLER_TYPES, GainError, Gains
 from vtrack_ros.core.robot import ModelError, RobotModel
@@ -196,3 +196,61 @@ def hand_eye(p: dict[str, Any]) -> np.ndarray:
         return Camera.from_intrinsics(1.0, 1.0, 0.0, 0.0, T_ec=T).T_ec
     except ValueError as exc:
         raise ParameterError(f"parameter 'hand_eye': {exc}") from None
+
+
+def _per_joint(name: str, given: list[float], robot: RobotModel, joints: list[str]) -> np.ndarray:
+    """A per-joint list given in the ``joints`` order, in the model's order (n,)."""
+    if len(given) != robot.n:
+        raise ParameterError(
+            f"parameter '{name}': {len(given)} values for {robot.n} joints {joints}"
+        )
+    values = np.empty(robot.n)
+    values[[robot.joint_names.index(j) for j in joints]] = given
+    return values
+
+
+def torque_limit(p: dict[str, Any], robot: RobotModel, joints: list[str]) -> np.ndarray:
+    """|τ| limit (n,), model order: the parameter's (``joints`` order) or the URDF's."""
+    if not p["torque_limit"]:
+        return robot.effort_limit
+    return _per_joint("torque_limit", p["torque_limit"], robot, joints)
+
+
+def posture(p: dict[str, Any], robot: RobotModel, joints: list[str]) -> np.ndarray | None:
+    """q_posture (n,) in the model's order, or None (the core takes the first measured q)."""
+    return _per_joint("q_posture", p["q_posture"], robot, joints) if p["q_posture"] else None
+
+
+def initial_phi(p: dict[str, Any], robot: RobotModel) -> np.ndarray:
+    """φ̂(0) (p,): ``phi0`` or the model's, times ``phi0_scale``."""
+    phi = np.asarray(p["phi0"], dtype=float) if p["phi0"] else robot.phi
+    if phi.shape != (robot.n_phi,):
+        raise ParameterError(
+            f"parameter 'phi0': {phi.size} values, the model has {robot.n_phi}: "
+            + ", ".join(robot.phi_names)
+        )
+    return phi * p["phi0_scale"]
+
+
+def camera_from_params(
+    p: dict[str, Any],
+    T_ec: np.ndarray,
+    k: np.ndarray | None = None,
+    size: tuple[int, int] | None = None,
+) -> Camera | None:
+    """The camera from parameters, completed by camera_info's ``k`` (3, 3) and size; None
+    while something is missing. Raises ValueError for a bad ``k``."""
+    if not p["use_camera_info"]:
+        for name in ("intrinsics", "image_size"):
+            if not p[name]:
+                raise ParameterError(f"parameter '{name}': needed with use_camera_info false")
+    if p["intrinsics"]:
+        try:
+            intrinsic_matrix(*p["intrinsics"])
+        except ValueError as exc:
+            raise ParameterError(f"parameter 'intrinsics': {exc}") from None
+    fx_fy_cx_cy = p["intrinsics"] or (None if k is None else [k[0, 0], k[1, 1], k[0, 2], k[1, 2]])
+    wh = [round(v) for v in p["image_size"]] or (None if size is None else list(size))
+    if fx_fy_cx_cy is None or wh is None:
+        return None
+    return Camera.from_intrinsics(*fx_fy_cx_cy, *wh, T_ec=T_ec)

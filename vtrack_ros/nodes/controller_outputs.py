@@ -1,0 +1,123 @@
+"""The controller node's state topics: what it publishes besides the command and /diagnostics.
+
+Per published period (every ``state_decimation``-th command): ``/vtrack/timing`` (compute
+time, period, feature age), ``/vtrack/phi_hat`` and, while tracking, the image error, s_y, ξ,
+ẑ, x̂ (``/vtrack/object_estimate``, base frame) and, with every ``markers_decimation``-th of
+those, the RViz markers (x̂, the true target from ``/vtrack/ground_truth/object`` when a
+simulator publishes it, the line of sight through the feature). Message building only: the
+values come from the core's :class:`~vtrack_ros.core.controller.StepResult`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from geometry_msgs.msg import Point, PointStamped, Vector3, Vector3Stamped
+from rclpy.node import Node
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from visualization_msgs.msg import MarkerArray
+
+from vtrack_ros import topics
+from vtrack_ros.core.camera import Camera
+from vtrack_ros.core.controller import StepResult
+from vtrack_ros.core.robot import RobotModel
+from vtrack_ros.nodes import markers
+from vtrack_ros.nodes.runtime import polled, side_node, take_newest
+
+VECTORS = (topics.IMAGE_ERROR, topics.S_Y, topics.XI, topics.Z_HAT, topics.TIMING)
+
+
+class StateOutputs:
+    """The state publishers of ``node`` and the decimation of them."""
+
+    def __init__(self, node: Node, p: dict[str, Any], base_frame: str) -> None:
+        pub = node.create_publisher
+        self._vec = {name: pub(Vector3Stamped, name, 10) for name in VECTORS}
+        self._object = pub(PointStamped, topics.OBJECT_ESTIMATE, 10)
+        self._phi = pub(Float64MultiArray, topics.PHI_HAT, 10)
+        self._markers = pub(MarkerArray, markers.TOPIC, 10) if p["publish_markers"] else None
+        self._base_frame = base_frame
+        self._state_every, self._markers_every = p["state_decimation"], p["markers_decimation"]
+        self._periods = 0  # periods offered (state topics with every state_every-th)
+        self._truth: np.ndarray | None = None  # (3,) base frame, from a simulator
+        # the markers' true target: the newest, taken when markers go out (no callback each
+        # period)
+        self._side = side_node(node)
+        self._truth_sub = (
+            polled(node, self._side, PointStamped, topics.GROUND_TRUTH, 1)
+            if self._markers is not None
+            else None
+        )
+
+    def due(self) -> bool:
+        """Count one period; whether its state goes out (every ``state_decimation``-th)."""
+        self._periods += 1
+        return (self._periods - 1) % self._state_every == 0
+
+    def publish(
+        self,
+        stamp: Any,
+        timing: tuple[float, float, float],
+        phi_hat: np.ndarray,
+        result: StepResult | None,
+        view: tuple[RobotModel, Camera, np.ndarray, np.ndarray] | None,
+    ) -> None:
+        """The state of a period :meth:`due` said goes out.
+
+        ``timing``: (compute [s], period [s], feature age [s]); ``phi_hat`` (p,); ``result``:
+        the tracking step (None in hold: timing and φ̂ only); ``view``: (robot, camera, q (n,),
+        y_d (2,)) for the markers, None without a joint state.
+        """
+        vec = self._vec
+        vec[topics.TIMING].publish(_vector(stamp, *timing))
+        phi = Float64MultiArray(data=phi_hat.tolist())
+        phi.layout.dim = [MultiArrayDimension(label="phi_hat", size=len(phi.data), stride=1)]
+        self._phi.publish(phi)
+        if result is None:
+            return
+        vec[topics.IMAGE_ERROR].publish(_vector(stamp, *result.dy))
+        vec[topics.S_Y].publish(_vector(stamp, *result.s_y))
+        vec[topics.XI].publish(_vector(stamp, *result.xi))
+        vec[topics.Z_HAT].publish(_vector(stamp, result.z_hat))
+        x = PointStamped(point=Point(x=result.x_hat[0], y=result.x_hat[1], z=result.x_hat[2]))
+        x.header.stamp, x.header.frame_id = stamp, self._base_frame
+        self._object.publish(x)
+        published = (self._periods - 1) // self._state_every
+        if self._markers is not None and view is not None and published % self._markers_every == 0:
+            self._publish_markers(stamp, result, *view)
+
+    def _publish_markers(
+        self,
+        stamp: Any,
+        result: StepResult,
+        robot: RobotModel,
+        cam: Camera,
+        q: np.ndarray,
+        y_d: np.ndarray,
+    ) -> None:
+        """x̂, the true target (if known) and the line of sight through this step's feature."""
+        taken = take_newest(self._truth_sub)
+        if taken is not None:
+            p = taken[0].point
+            self._truth = np.array([p.x, p.y, p.z])
+        T_e, _ = robot.kinematics(q)
+        K = cam.K
+        ray = markers.feature_ray(
+            T_e @ cam.T_ec, (K[0, 0], K[1, 1], K[0, 2], K[1, 2]), result.dy + y_d
+        )
+        self._markers.publish(
+            markers.tracking_markers(
+                self._base_frame, stamp, result.x_hat, self._truth, ray,
+                ray_length=2.0 * result.z_hat,
+            )
+        )  # fmt: skip
+
+    def destroy(self) -> None:
+        self._side.destroy_node()
+
+
+def _vector(stamp: Any, x: float, y: float = 0.0, z: float = 0.0) -> Vector3Stamped:
+    msg = Vector3Stamped(vector=Vector3(x=float(x), y=float(y), z=float(z)))
+    msg.header.stamp = stamp
+    return msg
