@@ -480,9 +480,17 @@ class SimBridge(Node):
         self.pub_clock.publish(ClockMsg(clock=stamp))
 
     def _publish(self, stamp: TimeMsg, clock: bool) -> None:
+        """Period ``stamp``'s messages; the camera frame first: the vision node's detection
+        is the longest link of the lockstep chain, and it starts while the rest goes out
+        (issue 15)."""
+        world = self.world
+        if self.k % self.frame_every == 0:
+            image = world.capture()
+            self.frame_stamps.append(stamp)
+            if image is not None:  # rendered image.latency_frames frames ago: its stamp then
+                self._publish_image(image, self.frame_stamps[0])
         if clock:
             self._publish_clock(stamp)
-        world = self.world
         self.sampled[(stamp.sec, stamp.nanosec)] = world.steps
         if len(self.sampled) > SAMPLES_KEPT:
             del self.sampled[next(iter(self.sampled))]
@@ -496,11 +504,6 @@ class SimBridge(Node):
             )
             msg.header.stamp = stamp
             self.pub_joints.publish(msg)
-        if self.k % self.frame_every == 0:
-            image = world.capture()
-            self.frame_stamps.append(stamp)
-            if image is not None:  # rendered image.latency_frames frames ago: its stamp then
-                self._publish_image(image, self.frame_stamps[0])
         truth = PointStamped()
         truth.header.stamp = stamp
         truth.header.frame_id = world.base_frame
