@@ -265,7 +265,7 @@ def test_bad_parameters_stop_the_node_naming_them(processes) -> None:
 
 @pytest.mark.parametrize("threads", [1, 0])
 def test_opencv_threads_sets_the_pool_of_the_process(context, threads: int) -> None:
-    """OpenCV's pool (a thread per core by default) cost the vision node 1.2 of 5.3 ms of CPU
+    """OpenCV's pool (a thread per core by default) cost the vision node 1.17 of 5.68 ms of CPU
     per period for small windows; by default the node's own thread does the work (issue 15).
     0 gives OpenCV's default back."""
     default = cv2.getNumThreads()

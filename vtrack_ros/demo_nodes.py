@@ -260,8 +260,9 @@ class Monitor(Node):
     1, belongs to a second node that is never spun, and :meth:`poll` (called by the demo's
     spin loop, every 0.05 s at most) takes the newest. Times of samples are the messages'
     reception times (wall clock), so the real-time factor does not depend on when they were
-    taken. Measured on 10 s lockstep demos (issue 15; docs/results.md, ``loop-profile-step1``
-    and its baseline): the demo's process 1.0 -> 0.3 ms of CPU per control period.
+    taken. Measured on 10 s lockstep demos (issue 15; docs/results.md,
+    ``loop-profile-epyc-before`` and ``-after``, with the other changes of that step): the
+    demo's process 1.18 -> 0.31 ms of CPU per control period.
     """
 
     def __init__(self, context: Context) -> None:

@@ -90,8 +90,9 @@ def make_executor(node: Node) -> Executor:
     ``events``: rclpy's EventsExecutor (experimental in Jazzy), which dispatches from a C++
     event queue. rclpy's SingleThreadedExecutor rebuilds a wait set in Python on every wake
     (each subscription, timer, parameter service and guard condition of the node): the
-    largest item of the controller's CPU (2.8 of 6.2 ms per period, docs/results.md
-    ``loop-profile-epyc``). The whole test suite passes with either.
+    largest item of the controller's CPU (2.82 of 6.53 ms per period, docs/results.md
+    ``loop-profile-epyc-before``; 0.70 of 3.12 in the C++ spin after). The whole test
+    suite passes with either.
     """
     kind = node.get_parameter(EXECUTOR.name).value if node.has_parameter(EXECUTOR.name) else None
     if (kind or EXECUTOR.default) == "events":

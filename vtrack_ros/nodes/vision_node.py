@@ -131,7 +131,7 @@ class VisionNode(Node):
         super().__init__("vision", **kwargs)
         self._values = declare(self, PARAMS)
         # process-wide; OpenCV's pool (a thread per core) woke for each small window and cost
-        # more CPU than it saved: 1.2 of 5.3 ms per period in its worker (issue 15)
+        # more CPU than it saved: 1.17 of 5.68 ms per period in its worker (issue 15)
         cv2.setNumThreads(self._values["opencv_threads"] or -1)  # -1: OpenCV's default
         self._configure(self._values)
         watch(self, PARAMS, self._on_change)
