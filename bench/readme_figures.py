@@ -83,6 +83,8 @@ def demo_text(s: dict[str, Any], wall_s: float) -> str:
     depth = (robot.camera_pose()[:3, 3] - robot.target_center) @ -robot.camera_pose()[:3, 2]
     counts = {k: v for k, v in s["message_counts"].items() if k != "/diagnostics"}
     periods = round(s["duration_s"] / s["control_period_s"]) + 1
+    full = {k: v for k, v in counts.items() if v >= periods}
+    others = "".join(f", {v} on `{k}`" for k, v in counts.items() if k not in full)
     outcome = "diverged" if s["diverged"] else "converged"
     missed = s["control_periods_missed"]
     return fill(
@@ -93,8 +95,8 @@ def demo_text(s: dict[str, Any], wall_s: float) -> str:
         f"t ≥ {s['settle_s']:g} s, settled below {s['settle_threshold_px']:g} px after "
         f"{px(s['settle_time_s'])} s, torque peak {s['torque_peak_nm']:.2f} N m, "
         f"{'no' if missed == 0 else missed} control period{'' if missed == 1 else 's'} missed; "
-        f"the bag holds {span(counts.values())} messages on each of its "
-        f"{len(counts)} 100 Hz topics ({periods} periods"
+        f"the bag holds {span(full.values())} messages on each of its {len(full)} 100 Hz "
+        f"topics{others} ({periods} periods"
         f"{', complete' if s.get('recording_complete') else ', INCOMPLETE'}). Real-time factor "
         f"{s['real_time_factor']:.2f} ({s['run_wall_s']:.1f} s wall for the run, "
         f"{s['startup_wall_s']:.1f} s start-up, {wall_s:.0f} s for the whole command). "
