@@ -1,11 +1,10 @@
 """Stalls of a whole process (issue 12): the controller or the bridge descheduled for 0.3 s
 (SIGSTOP, 0.3 s wall, SIGCONT of its process group) while the arm tracks the circle.
 
-The bridge paces sim time at a real-time factor of 0.5 (0.3 s wall is 0.15 s of sim time):
-on a 2-core AMD EPYC the loop at 1x with the test harness beside it often did not track
-(of 10 runs 6 failed: 2 not converged before the stall, 1 diverged, 2 more than 2 px off
-seconds after the resume, 1 back only after 0.44 s), so the stall handling was not what was
-tested; at 0.5, 6 of 6 runs passed, tracking at 0.22-0.34 px before the stall.
+At a real-time factor of 1 (0.3 s of sim time stalled). On a 2-core AMD EPYC, before the
+nodes' CPU per period was cut (issue 15), the loop at 1x often did not track (6 of 10 runs
+failed) and these tests ran the bridge at 0.5; after the cut, 10 of 10 runs of each passed at
+1x, tracking at 0.22-0.35 px before the stall.
 
 Time mode: the bridge in ``realtime`` (sim time paced to the wall clock, /clock), the controller
 on its own timer (``sync_inputs: false``, as with a hardware driver). In lockstep a stalled
@@ -16,13 +15,13 @@ elapsed time. A stalled bridge stops sim time for everyone (no /clock); on resum
 goes on where it stopped (it must not jump).
 
 Asserted from the bag: tracking had converged before the stall (image error RMS over the
-last second < 2 px; measured 0.22-0.34 px); in the first second after resume every command
-|τ| ≤ 1.3 |τ_hold(q)|, the hold torque at the recorded q (gravity compensation with the
+last second < 2 px; measured 0.22-0.35 px); in the first second after resume every command
+|τ| ≤ 1.2 |τ_hold(q)|, the hold torque at the recorded q (gravity compensation with the
 recorded φ̂; in lockstep tracking of this circle |τ|/|τ_hold| stays in 0.992–1.008; measured
-after a controller stall 1.036-1.185, the arm 4-6 px off the target on resume, after a bridge
-stall 1.010-1.012; before the fix of the stall handling 5.6); the image error back below 2 px
-within 0.3 s of resume (measured 0.07-0.11 s after a controller stall, never above it after
-a bridge stall) and staying there.
+after a controller stall 1.065-1.093 in 10 runs, the arm 6-8 px off the target on resume,
+after a bridge stall 1.009-1.012; before the fix of the stall handling 5.6); the image error
+back below 2 px within 0.2 s of resume (measured 0.07-0.08 s after a controller stall, never
+above it after a bridge stall) and staying there.
 """
 
 from __future__ import annotations
@@ -45,14 +44,13 @@ STALL = 0.3  # wall s
 TRACKED = 2.0  # sim s of tracking before the stall (converged: the transient is over in 0.5 s)
 DURATION = 12.0  # sim s; the realtime bridge holds the arm until the first command (1.2-2.3 s)
 CONVERGED_PX = 2.0
-BACK_WITHIN = 0.3  # sim s: the error under CONVERGED_PX again (measured 0.07-0.14 s)
+BACK_WITHIN = 0.2  # sim s: the error under CONVERGED_PX again (measured 0.07-0.08 s)
 AFTER = 1.0  # sim s after resume whose torques are checked
-TORQUE_MARGIN = 0.3  # |τ| ≤ (1 + this) |τ_hold(q)| after resume (measured 0.036-0.185)
+TORQUE_MARGIN = 0.2  # |τ| ≤ (1 + this) |τ_hold(q)| after resume (measured 0.065-0.093)
 # what `vtrack demo --realtime --timer` sets (not its nice -10: these processes are the
 # test harness's)
 REALTIME_TIMER = realtime_parameters(timer=True)
 REALTIME_TIMER["controller"]["sync_inputs"] = False
-REALTIME_TIMER["sim_bridge"]["real_time_factor"] = 0.5
 
 
 @pytest.fixture
