@@ -71,6 +71,7 @@ from vtrack_ros.nodes.runtime import (
     diagnostic,
     run,
     seconds,
+    take_all,
 )
 
 THROTTLE = 2.0  # s between repeated warnings
@@ -377,13 +378,8 @@ class ControllerNode(Node):
         """Take every feature still queued before a step. The executor runs one callback per
         subscription and pass: a node that fell behind (start-up, a loaded machine) stepped
         with a backlog of features, on one 0.1 s old while newer ones waited."""
-        sub = self._feature_sub
-        while True:
-            with sub.handle:  # as rclpy's executor takes a message
-                taken = sub.handle.take_message(PointStamped, False)
-            if taken is None:
-                return
-            self._on_feature(taken[0])
+        for msg, _ in take_all(self._feature_sub):
+            self._on_feature(msg)
 
     def _control(self, t: float, stamp: Any) -> None:
         """Command for sample time ``t`` [s] (the clock, or the joint state's stamp in sync)."""

@@ -42,12 +42,10 @@ class StateOutputs:
         self._periods = 0  # periods offered (state topics with every state_every-th)
         self._truth: np.ndarray | None = None  # (3,) base frame, from a simulator
         # the markers' true target: the newest, taken when markers go out (no callback each
-        # period)
-        self._side = side_node(node)
+        # period); without markers, no companion node
+        self._side = side_node(node) if self._markers is not None else None
         self._truth_sub = (
-            polled(node, self._side, PointStamped, topics.GROUND_TRUTH, 1)
-            if self._markers is not None
-            else None
+            polled(node, self._side, PointStamped, topics.GROUND_TRUTH, 1) if self._side else None
         )
 
     def due(self) -> bool:
@@ -114,7 +112,8 @@ class StateOutputs:
         )  # fmt: skip
 
     def destroy(self) -> None:
-        self._side.destroy_node()
+        if self._side is not None:
+            self._side.destroy_node()
 
 
 def _vector(stamp: Any, x: float, y: float = 0.0, z: float = 0.0) -> Vector3Stamped:

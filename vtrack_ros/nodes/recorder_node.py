@@ -71,7 +71,7 @@ from rosbags.typesys import Stores, get_typestore
 from vtrack_ros import topics
 from vtrack_ros.nodes import markers
 from vtrack_ros.nodes.params import EXECUTOR, Param, ParameterError, declare
-from vtrack_ros.nodes.runtime import OK, WARN, diagnostic, polled, run, side_node
+from vtrack_ros.nodes.runtime import OK, WARN, diagnostic, polled, run, side_node, take_all
 
 # the package's topics and the controller's RViz markers (not needed by the analysis)
 RECORDED = (*topics.RECORDED, markers.TOPIC)
@@ -277,15 +277,12 @@ class Recorder(Node):
             (time.time_ns(), self.get_clock().now().nanoseconds),
         )
         for topic, rec in self.topics.items():
-            with rec.sub.handle:  # rclpy's own way of taking a message (executors.py)
-                while (taken := rec.sub.handle.take_message(rec.sub.msg_type, True)) is not None:
-                    if rec.conn is None:
-                        rec.conn = self.connect(topic, rec)
-                    received = taken[1].get("received_timestamp") or self.last_drain[0]
-                    self.writer.write(
-                        rec.conn, log_time(received, since, self.last_drain), taken[0]
-                    )
-                    rec.count += 1
+            for data, info in take_all(rec.sub, raw=True):
+                if rec.conn is None:
+                    rec.conn = self.connect(topic, rec)
+                received = info.get("received_timestamp") or self.last_drain[0]
+                self.writer.write(rec.conn, log_time(received, since, self.last_drain), data)
+                rec.count += 1
 
     def publish_diagnostics(self) -> None:
         """Messages per topic, and ``TOPIC publishers``: how many this recorder has matched."""

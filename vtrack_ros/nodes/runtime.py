@@ -10,7 +10,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from typing import Any
 
 import rclpy
@@ -195,13 +195,23 @@ def polled(
     return side.create_subscription(msg_type, node.resolve_topic_name(topic), _never, qos, raw=raw)
 
 
+def take_all(subscription: Any, raw: bool = False) -> Iterator[tuple[Any, dict]]:
+    """Take the messages the subscription holds, oldest first, as rclpy's executors take
+    one: each (message or its bytes with ``raw``, info with ``received_timestamp`` [wall ns])."""
+    while True:
+        with subscription.handle:
+            taken = subscription.handle.take_message(subscription.msg_type, raw)
+        if taken is None:
+            return
+        yield taken
+
+
 def take_newest(subscription: Any, raw: bool = False) -> tuple[Any, dict] | None:
-    """Take every message the subscription holds; the newest as (message or its bytes with
-    ``raw``, info with ``received_timestamp`` [wall ns]), or None when none came."""
+    """Take every message the subscription holds (:func:`take_all`); the newest, or None when
+    none came."""
     newest = None
-    with subscription.handle:  # rclpy's own way of taking a message (executors.py)
-        while (taken := subscription.handle.take_message(subscription.msg_type, raw)) is not None:
-            newest = taken
+    for taken in take_all(subscription, raw):
+        newest = taken
     return newest
 
 
