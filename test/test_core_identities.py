@@ -223,3 +223,49 @@ def test_inverse_pose_is_kept_only_for_a_pose_that_cannot_change():
     second = jac.inverse_pose(W)
     np.testing.assert_allclose(second @ W, np.eye(4), atol=1e-15)
     assert np.abs(second - first).max() > 0.05
+
+
+def test_kinematics_is_kept_for_the_same_q_only():
+    """kinematics hands out its kept, read-only (T_e, J) again for an equal q (another array),
+    and computes them anew for a different q (issue 15)."""
+    robot, _ = arm3()
+    q = np.array([0.2, -0.3, 0.4])
+    T, J = robot.kinematics(q)
+    assert not T.flags.writeable and not J.flags.writeable
+    T2, J2 = robot.kinematics(q.copy())
+    assert T2 is T and J2 is J
+    T3, J3 = robot.kinematics(q + np.array([0.0, 0.0, 1e-12]))
+    assert T3 is not T and J3 is not J
+    fresh = RobotModel.from_urdf(config_path("arm3dof.urdf"), "camera_optical_frame")
+    T4, J4 = fresh.kinematics(q + np.array([0.0, 0.0, 1e-12]))
+    np.testing.assert_array_equal(T3, T4)
+    np.testing.assert_array_equal(J3, J4)
+
+
+def test_small_solves_match_numpy():
+    """solve_2x2 (the observer's B₃B₃ᵀ system), the rate fit's Gram inverse and
+    Camera.project's pose inverse, written out for speed (issue 15), agree with numpy's general
+    routines to rounding; singular systems raise LinAlgError as numpy's do."""
+    from vtrack_ros.core.estimators import _inverse_gram
+
+    rng = np.random.default_rng(15)
+    for _ in range(CASES):
+        A, b = rng.normal(size=(2, 2)), rng.normal(size=2)
+        np.testing.assert_allclose(jac.solve_2x2(A, b), np.linalg.solve(A, b), rtol=1e-10)
+        for m in (2, 3):
+            V = rng.normal(size=(10, m))
+            G = V.T @ V
+            np.testing.assert_allclose(_inverse_gram(G), np.linalg.inv(G), rtol=1e-9, atol=1e-12)
+    with pytest.raises(np.linalg.LinAlgError):
+        jac.solve_2x2(np.array([[1.0, 2.0], [2.0, 4.0]]), np.ones(2))
+    with pytest.raises(np.linalg.LinAlgError):
+        _inverse_gram(np.ones((3, 3)))
+    robot, camera = arm3()
+    for _ in range(CASES):
+        _, _, T, _, x, _, _ = sample(robot, camera, rng)
+        xh = np.append(x, 1.0)
+        p = camera.M @ np.linalg.solve(T, xh)
+        for point in (x, xh, 2.0 * xh):
+            y, _ = camera.project(T, point)
+            np.testing.assert_allclose(y, p[:2] / p[2], rtol=1e-12)
+        assert camera.project(T, x)[1] == pytest.approx(p[2], rel=1e-12)

@@ -243,3 +243,16 @@ def test_pinocchio_agrees_with_the_formulas_on_the_pseudo_inertia(arm):
         p = inertia.toDynamicParameters()
         least = np.linalg.eigvalsh(pin.PseudoInertia.FromInertia(inertia).toMatrix()).min()
         assert body_checks(p)[1] == pytest.approx(least, abs=1e-12)
+
+
+def test_smooth_steps_are_the_midpoint_rule_bit_for_bit(arm):
+    """The written-out steps without dry friction (issue 15) are :meth:`Plant._midpoint` of
+    forward_dynamics, to the last bit, over 500 steps of changing torque."""
+    fast, plain = Plant(arm, np.array([0.3, -0.6, 0.9])), Plant(arm, np.array([0.3, -0.6, 0.9]))
+    for k in range(50):
+        tau = np.array([np.sin(k), 2.0 * np.cos(0.5 * k), -1.5]) * 3.0
+        fast.advance(tau, 10 * fast.dt)
+        for _ in range(10):
+            plain._midpoint(lambda q, v, tau=tau: arm.forward_dynamics(q, v, tau))
+    assert np.array_equal(fast.q, plain.q) and np.array_equal(fast.qd, plain.qd)
+    assert not np.allclose(fast.q, [0.3, -0.6, 0.9])  # it moved

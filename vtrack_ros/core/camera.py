@@ -87,8 +87,12 @@ class Camera:
 
         ``T_e`` (4, 4) is the end-effector pose in the base frame. z ≤ 0 means behind the camera.
         """
-        xh = np.append(x, 1.0) if len(x) == 3 else np.asarray(x, dtype=float)
-        p = self.M @ np.linalg.solve(T_e, xh)
+        x = np.asarray(x, dtype=float)
+        w = 1.0 if len(x) == 3 else x[3]
+        xe = np.empty(4)  # T_e⁻¹ [x; w] = [Rᵀ (x − w t); w]: no general 4 × 4 solve
+        xe[:3] = (x[:3] - w * T_e[:3, 3]) @ T_e[:3, :3]
+        xe[3] = w
+        p = self.M @ xe
         return p[:2] / p[2], float(p[2])
 
     def in_image(self, y: np.ndarray, margin: float = 0.0) -> bool:

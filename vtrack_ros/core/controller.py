@@ -255,7 +255,7 @@ class TrackingController:
         if Bd is None:
             Bd = jac.B_dot(self.camera, T_e, J, y, qd, yd)
         B3 = B[:, :3]
-        return B3.T @ np.linalg.solve(B3 @ B3.T, -Bd @ xh - self.K4 * xi), xi
+        return B3.T @ jac.solve_2x2(B3 @ B3.T, -Bd @ xh - self.K4 * xi), xi
 
     def nominal_acceleration(
         self,
@@ -342,7 +342,7 @@ class TrackingController:
         s_q = qd - qd_r
         F = self.robot.regressor(q, qd, qd_r, qdd_r)
         eps = self.gains.boundary
-        sgn = np.clip(s_q / eps, -1.0, 1.0) if eps > 0 else np.sign(s_q)
+        sgn = np.minimum(np.maximum(s_q / eps, -1.0), 1.0) if eps > 0 else np.sign(s_q)
         # the image term sees the bounded reference too: ẑ s_y − D̂ δ = D̂ s_q by (36), so a
         # joint held at its limit is not pushed through it by the image error
         s_image = z * s_y - D @ delta
@@ -435,17 +435,17 @@ class TrackingController:
         phi = self.phi_hat - dt * self.Gamma * (F.T @ s_q)
         if self.gains.phi_bound > 0:
             r = self.gains.phi_bound * self.scales
-            phi = np.clip(phi, self.phi0 - r, self.phi0 + r)
+            phi = np.minimum(np.maximum(phi, self.phi0 - r), self.phi0 + r)  # np.clip, cheaper
         phi[10 * self.n :] = np.maximum(phi[10 * self.n :], 0.0)  # per joint: never negative
         if self.gains.physical_projection:
             phi = self.physical.project(phi)
         self.phi_hat = phi
 
     def _limit(self, tau: np.ndarray) -> tuple[np.ndarray, bool]:
-        if not np.all(np.isfinite(tau)):
+        if not np.isfinite(tau).all():
             raise FloatingPointError("controller produced a non-finite torque")
         lim = self.options.torque_limit
         if lim is None:
             return tau, False
-        clipped = np.clip(tau, -lim, lim)
+        clipped = np.minimum(np.maximum(tau, -lim), lim)
         return clipped, bool(np.any(clipped != tau))

@@ -18,6 +18,24 @@ from operator import itemgetter
 import numpy as np
 
 
+def _inverse_gram(G: np.ndarray) -> np.ndarray:
+    """G⁻¹ (m, m) of a symmetric positive definite Gram matrix G, m = 2 or 3, by its adjugate
+    in floats: numpy's general solve costs 20 µs at this size (AMD EPYC, issue 15). Raises
+    LinAlgError for a singular G."""
+    if len(G) == 2:
+        (a, b), (_, d) = G.tolist()
+        det = a * d - b * b
+        adj = [[d, -b], [-b, a]]
+    else:
+        (a, b, c), (_, d, e), (_, _, f) = G.tolist()
+        A, B, C = d * f - e * e, c * e - b * f, b * e - c * d  # cofactors of the first row
+        det = a * A + b * B + c * C
+        adj = [[A, B, C], [B, a * f - c * c, b * c - a * e], [C, b * c - a * e, a * d - b * b]]
+    if not det > 0.0:
+        raise np.linalg.LinAlgError("singular Gram matrix")
+    return np.array(adj) / det
+
+
 class RateEstimator:
     """Windowed least-squares polynomial differentiator of a vector signal y(t) (k,)."""
 
@@ -64,8 +82,9 @@ class RateEstimator:
         # windows of 2–30 irregular samples, queried up to 30 ms ahead, y, ẏ, ÿ agree with
         # numpy's SVD least squares (3× the cost here) to 1.3e-11 relative
         scale = max(abs(float(tau[0])), abs(float(tau[-1])))
-        A = np.vander(tau / scale, deg + 1, increasing=True)  # columns 1, s, s²
-        c = np.linalg.solve(A.T @ A, A.T @ ys)  # (deg+1, k), of the scaled time
+        s = tau / scale
+        A = np.stack((np.ones_like(s), s, s * s)[: deg + 1], axis=1)  # columns 1, s, s²
+        c = _inverse_gram(A.T @ A) @ (A.T @ ys)  # (deg+1, k), of the scaled time
         ydd = 2.0 / scale**2 * c[2] if deg == 2 else np.zeros_like(c[0])
         return c[0], c[1] / scale, ydd
 

@@ -131,8 +131,14 @@ class PhysicalSet:
         light = bodies[:, 0] < self.min_mass
         reference = self.hints.get("reference")
         if reference is not None and not light.any():
-            delta = ((bodies - reference[0]) @ _E_FLAT).reshape(self.n, 4, 4) * scale2
-            if np.all(reference[1] - np.sqrt((delta**2).sum(axis=(1, 2))) >= -TOL):
+            # ‖ΔJ̃_i‖_F² = Δφ_i G_i Δφ_iᵀ, G_i = M_i M_iᵀ (10, 10), M_i = E ⊙ A_i A_iᵀ: a
+            # batched quadratic form, kept in hints (numpy's per-call cost, issue 15)
+            if "gram" not in self.hints:
+                M = _E_FLAT[None] * scale2.reshape(self.n, 1, 16)
+                self.hints["gram"] = M @ M.transpose(0, 2, 1)
+            d = bodies - reference[0]
+            norm2 = (d[:, None, :] @ self.hints["gram"])[:, 0, :] * d
+            if (reference[1] - np.sqrt(norm2.sum(axis=1)) >= -TOL).all():
                 return np.zeros(0, dtype=int)
         least = np.linalg.eigvalsh((bodies @ _E_FLAT).reshape(self.n, 4, 4) * scale2)[:, 0]
         least = np.where(np.isfinite(self.min_mass), least, np.inf)  # bodies left alone

@@ -88,9 +88,29 @@ class Plant:
             for _ in steps:
                 self._dry_step(tau)
             return
-        dynamics = self.robot.forward_dynamics
-        for _ in steps:
-            self._midpoint(lambda q, v: dynamics(q, v, tau))
+        self._smooth_steps(tau, len(steps))
+
+    def _smooth_steps(self, tau: np.ndarray, steps: int) -> None:
+        """``steps`` midpoint steps (:meth:`_midpoint`) of :meth:`RobotModel.forward_dynamics`
+        without dry friction, written out into preallocated buffers: the plant is a third of
+        `vtrack simulate`'s CPU and numpy's per-call cost on 3-vectors is most of it (264 ->
+        208 us per control period on the AMD EPYC, issue 15). Bit for bit the same results
+        (test_plant)."""
+        model, data, b, aba = self.robot.model, self.robot.data, self.robot.friction, pin.aba
+        h = self.dt
+        hh = 0.5 * h
+        mul, add, sub = np.multiply, np.add, np.subtract
+        q, v = self.q.copy(), self.qd.copy()
+        f, v_mid, q_mid = np.empty_like(v), np.empty_like(v), np.empty_like(v)
+        for _ in range(steps):
+            sub(tau, mul(b, v, f), f)  # τ − b q̇
+            add(v, mul(aba(model, data, q, v, f), hh, v_mid), v_mid)
+            add(q, mul(v, hh, q_mid), q_mid)
+            sub(tau, mul(b, v_mid, f), f)
+            a = aba(model, data, q_mid, v_mid, f)
+            add(q, mul(v_mid, h, f), q)
+            add(v, mul(a, h, a), v)
+        self.q, self.qd = q, v
 
     def _midpoint(self, f) -> None:
         """One step of (q, q̇)˙ = (q̇, f(q, q̇)): the rates at the half step, from Euler."""

@@ -91,6 +91,7 @@ class RobotModel:
             raise ModelError(f"frame {self.frame!r} is not in the URDF; frames: {frames}")
         self.frame_id = self.model.getFrameId(self.frame)
         self.data = self.model.createData()
+        self._kinematics: tuple[bytes, np.ndarray, np.ndarray] | None = None  # q, T_e, J
         self.n = self.model.nv
         if self.model.nq != self.model.nv:
             raise ModelError("only revolute and prismatic joints are supported")
@@ -177,13 +178,20 @@ class RobotModel:
         """T_e(q) (4, 4) in the base frame and the frame Jacobian J (6, n), LOCAL frame.
 
         T_e is read-only (a pose, not a buffer): :func:`jacobians.inverse_pose` keeps the
-        inverse of such a pose for the step's other matrices.
+        inverse of such a pose for the step's other matrices. J is read-only too: the result
+        for the last q is kept and handed out again for the same q (a simulated control period
+        asks for the measured pose, the rates' image Jacobian and the law's at one q).
         """
+        key = np.asarray(q, dtype=float).tobytes()
+        if self._kinematics is not None and self._kinematics[0] == key:
+            return self._kinematics[1], self._kinematics[2]
         model, data, fid = self.model, self.data, self.frame_id
         pin.computeJointJacobians(model, data, q)
         T = pin.updateFramePlacement(model, data, fid).homogeneous  # a new array
-        T.flags.writeable = False
-        return T, pin.getFrameJacobian(model, data, fid, pin.LOCAL)
+        J = pin.getFrameJacobian(model, data, fid, pin.LOCAL)  # a new array
+        T.flags.writeable = J.flags.writeable = False
+        self._kinematics = (key, T, J)
+        return T, J
 
     def frame_pose(self, q: np.ndarray, frame: str) -> np.ndarray:
         """Pose (4, 4) of any frame of the model at q."""
