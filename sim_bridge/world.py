@@ -12,13 +12,14 @@ Physics (one :class:`Arm` per Bullet client, DIRECT mode, fixed base, gravity �
   the friction itself, every physics step (TORQUE_CONTROL lasts one step).
 - Bullet has no rotor inertia. The motors' reflected inertia I_a = J_r N² (armature, from the
   URDF's ``<transmission>``, read by :class:`RobotModel`) and the viscous friction b
-  (``<dynamics damping>``) are represented exactly: each step, with Bullet's own mass matrix
-  H_pb(q) and bias c_pb(q, q̇) (Coriolis, centrifugal, gravity; ``calculateInverseDynamics``
-  with zero acceleration), the acceleration of the arm with armature is
-      q̈ = (H_pb + diag(I_a))⁻¹ (τ − c_pb − b q̇),
-  and Bullet is given τ_pb = τ − b q̇ − I_a q̈. Bullet then computes H_pb⁻¹ (τ_pb − c_pb), which
-  is that same q̈, and integrates it (semi-implicit Euler). Only a joint-limit contact, which
-  Bullet resolves without knowing I_a, departs from this.
+  (``<dynamics damping>``) are represented exactly: each step the acceleration of the arm with
+  armature, q̈ = (H + diag(I_a))⁻¹ (τ − c − b q̇), comes from pinocchio's ABA of the same URDF
+  (which has I_a), and Bullet is given τ_pb = τ − b q̇ − I_a q̈. Bullet then computes
+  H_pb⁻¹ (τ_pb − c_pb), which is that same q̈ where its H_pb, c_pb are the URDF's H, c, and
+  integrates it (semi-implicit Euler). Only a joint-limit contact, which Bullet resolves
+  without knowing I_a, departs from this, and a link whose inertia Bullet had to repair
+  (below) by what the repair changes. (Until issue 15, Bullet's own H_pb and c_pb and a linear
+  solve gave q̈: 76-82 -> 28 us a physics step on the AMD EPYC; test_sim_world compares.)
 - Commanded torques τ are clipped to the URDF's effort limits; that clipped τ is the
   "applied effort" reported.
 - A URDF inertia that is not physically possible (principal moments breaking the triangle
@@ -43,6 +44,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 import pybullet
 from pybullet_utils.bullet_client import BulletClient
 
@@ -137,13 +139,15 @@ class Arm:
         client.setJointMotorControlArray(
             self.body, self.joints, pybullet.VELOCITY_CONTROL, forces=[0.0] * n
         )
-        self._zero = [0.0] * n
-        self._Ia = np.diag(self.armature)
         self._has_armature = bool(np.any(self.armature))
+        # the arm's q̈ with armature: pinocchio's ABA (it has I_a) of the same URDF, in its
+        # joint order (None: Bullet's order is the model's)
+        self._aba = partial(pin.aba, model.model, model.model.createData())
+        identity = order == list(range(n))
+        self._to_model = None if identity else np.argsort(order)
+        self._from_model = None if identity else np.array(order)
         # the per-step calls, bound once (BulletClient builds a partial on every access)
         cid = client._client
-        self._mass = partial(pybullet.calculateMassMatrix, self.body, physicsClientId=cid)
-        self._bias = partial(pybullet.calculateInverseDynamics, self.body, physicsClientId=cid)
         self._torque = partial(
             pybullet.setJointMotorControlArray,
             self.body,
@@ -161,7 +165,8 @@ class Arm:
     def state(self) -> tuple[np.ndarray, np.ndarray]:
         """Joint positions and velocities (n,), (n,)."""
         states = self._states()
-        return np.array([s[0] for s in states]), np.array([s[1] for s in states])
+        q, dq = np.array([[s[0] for s in states], [s[1] for s in states]])  # one array, 2 rows
+        return q, dq
 
     def step(self, q: np.ndarray, dq: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """One physics step from state (q, dq) with joint torques ``tau`` (n,) (clipped).
@@ -170,10 +175,12 @@ class Arm:
         """
         applied = tau - self.friction * dq
         if self._has_armature:  # without armature Bullet's own dynamics are the arm's
-            ql, dql = q.tolist(), dq.tolist()
-            H = np.array(self._mass(ql))
-            bias = np.array(self._bias(ql, dql, self._zero))
-            applied = applied - self.armature * np.linalg.solve(H + self._Ia, applied - bias)
+            if self._to_model is None:
+                acc = self._aba(q, dq, applied)
+            else:
+                i = self._to_model
+                acc = self._aba(q[i], dq[i], applied[i])[self._from_model]
+            applied = applied - self.armature * acc
         self._torque(forces=applied.tolist())
         self._step()
         return self.state()

@@ -389,3 +389,22 @@ def test_bayer_encoding_keeps_one_colour_per_pixel():
     assert np.abs(back.astype(int) - image.astype(int)).mean() < 3
     data, step = encode(image, "rgb8")
     assert data == image.tobytes() and step == 3 * image.shape[1]
+
+
+def test_armature_emulation_reorders_joints_for_pinocchio():
+    """Arm.step maps Bullet's joint order to the model's for its ABA and back (issue 15); with
+    an explicit (identity) mapping the step is the one without."""
+    with World() as world:
+        arm = world.arm
+        q, dq, tau = (
+            np.array([0.1, -0.2, 0.3]),
+            np.array([0.5, -0.4, 0.2]),
+            np.array([0.2, 0.1, -0.1]),
+        )
+        arm.reset(q)
+        plain = arm.step(q, dq, tau)
+        arm.reset(q)
+        arm._to_model, arm._from_model = np.array([0, 1, 2]), np.array([0, 1, 2])
+        mapped = arm.step(q, dq, tau)
+    for a, b in zip(plain, mapped, strict=True):
+        np.testing.assert_array_equal(a, b)
