@@ -100,8 +100,11 @@ class TinyRenderer:
         return np.ascontiguousarray(rgba[:, :, :3])
 
 
+_CUBE = np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)], dtype=float)
+
+
 def sphere_coverage(
-    camera: Camera, T_wc: np.ndarray, x: np.ndarray, radius: float
+    camera: Camera, T_wc: np.ndarray, x: np.ndarray, radius: float, Kinv: np.ndarray | None = None
 ) -> tuple[tuple[int, int, int, int], np.ndarray] | None:
     """Anti-aliased coverage of the sphere's image: ``((r0, r1, c0, c1), alpha)`` or None.
 
@@ -111,11 +114,15 @@ def sphere_coverage(
     Coverage is 0.5 + f / |∇f| (first-order signed distance to the outline in pixels),
     clipped to [0, 1], over the ROI rows r0:r1, columns c0:c1 (alpha has that shape).
     None when the sphere is not entirely in front of the camera or not in the image.
+    ``Kinv``: K⁻¹ (3, 3) if the caller keeps it (computed otherwise).
+
+    Per frame the cost is numpy's per call (AMD EPYC, issue 15): C = Rᵀ (x − t) instead of a
+    4 × 4 solve, K⁻¹ kept, |∇f| as a square root of squares instead of np.hypot.
     """
-    C = np.linalg.solve(T_wc, np.append(x, 1.0))[:3]
+    C = (np.asarray(x, dtype=float) - T_wc[:3, 3]) @ T_wc[:3, :3]  # T_wc⁻¹ x
     if C[2] <= radius * 1.8:  # the bounding cube below must lie in front of the camera
         return None
-    corners = C + radius * np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)])
+    corners = C + radius * _CUBE
     uv = (camera.K @ corners.T)[:2] / corners[:, 2]
     c0, r0 = np.floor(uv.min(axis=1)).astype(int) - 1
     c1, r1 = np.ceil(uv.max(axis=1)).astype(int) + 2
@@ -123,7 +130,8 @@ def sphere_coverage(
     c1, r1 = min(c1, camera.width), min(r1, camera.height)
     if c0 >= c1 or r0 >= r1:
         return None
-    Kinv = np.linalg.inv(camera.K)
+    if Kinv is None:
+        Kinv = np.linalg.inv(camera.K)
     A = np.outer(C, C) - (C @ C - radius**2) * np.eye(3)
     Q = Kinv.T @ A @ Kinv
     u = np.arange(c0, c1, dtype=float)[None, :]
@@ -132,8 +140,8 @@ def sphere_coverage(
     gu = Q[0, 0] * u + Q[0, 1] * v + Q[0, 2]
     gv = Q[1, 0] * u + Q[1, 1] * v + Q[1, 2]
     f = u * gu + v * gv + (Q[2, 0] * u + Q[2, 1] * v + Q[2, 2])
-    grad = 2.0 * np.hypot(gu, gv)
-    alpha = np.clip(0.5 + f / np.maximum(grad, 1e-12), 0.0, 1.0)
+    grad = 2.0 * np.sqrt(gu * gu + gv * gv)
+    alpha = np.minimum(np.maximum(0.5 + f / np.maximum(grad, 1e-12), 0.0), 1.0)
     return (r0, r1, c0, c1), alpha
 
 
@@ -153,11 +161,13 @@ class DiscRenderer:
         self.background = np.ascontiguousarray(background, dtype=np.uint8)
         self.radius = radius
         self.rgb = np.asarray(rgb, dtype=np.float32)
+        self._Kinv = np.linalg.inv(camera.K)
 
     def render(self, views: Sequence[View]) -> np.ndarray:
         """RGB image (H, W, 3) uint8; with several views the mean coverage is drawn."""
         image = self.background.copy()
-        parts = [sphere_coverage(self.camera, T_wc, x, self.radius) for T_wc, x in views]
+        cam, r, Kinv = self.camera, self.radius, self._Kinv
+        parts = [sphere_coverage(cam, T_wc, x, r, Kinv) for T_wc, x in views]
         parts = [p for p in parts if p is not None]
         if not parts:
             return image
