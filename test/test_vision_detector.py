@@ -333,3 +333,11 @@ def test_bayer_demosaics_each_colour_order() -> None:
         assert to_rgb(mosaic[1:, 1:], encoding)[2, 2].tolist() != [200, 50, 10]  # odd crop
         assert mosaic_origin(encoding, 5, 3) == (4, 2)
     assert mosaic_origin("rgb8", 5, 3) == (5, 3)
+
+
+def test_refine_median_is_numpys():
+    """refine's one-partition median (issue 15) is np.median's, bit for bit, odd and even."""
+    rng = np.random.default_rng(4)
+    for n in (1, 2, 3, 10, 11, 500, 501):
+        a = rng.normal(size=n).astype(np.float32)
+        assert blobs._median(a) == float(np.median(a))

@@ -86,10 +86,10 @@ def refine(score: np.ndarray, blob: np.ndarray) -> tuple[float, float, float]:
     weights = (core > 0).astype(np.float32)
     if not band.any():  # the blob fills the whole ROI: no edge to weigh
         return _binary_centroid(blob)
-    lo = float(np.median(score[ring > 0])) if ring.any() else float(score[band].min())
+    lo = _median(score[ring > 0]) if ring.any() else float(score[band].min())
     if weights.any():
         # local inside level: the mean of the nearest core pixels (within 3x3, else 5x5)
-        hi = np.full(int(band.sum()), float(score[core > 0].mean()), np.float32)
+        hi = np.full(int(band.sum()), cv2.mean(score, core)[0], np.float32)
         for k in (5, 3):
             num = cv2.boxFilter(score * weights, -1, (k, k), normalize=False)[band]
             den = cv2.boxFilter(weights, -1, (k, k), normalize=False)[band]
@@ -97,7 +97,8 @@ def refine(score: np.ndarray, blob: np.ndarray) -> tuple[float, float, float]:
     else:
         hi = float(score[blob > 0].max())
     weights[band] = np.clip((score[band] - lo) / np.maximum(hi - lo, 1e-6), 0.0, 1.0)
-    area = float(weights.sum())
+    m = cv2.moments(weights)  # Σ w, Σ w x, Σ w y in double precision
+    area = m["m00"]
     if area < 0.5:  # no contrast to weigh with (a flat image): the mask's own centroid
         return _binary_centroid(blob)
     # a partly covered pixel's mass lies on the inner side of its centre: (1 - w) / 2 px
@@ -105,11 +106,20 @@ def refine(score: np.ndarray, blob: np.ndarray) -> tuple[float, float, float]:
     gx = cv2.Sobel(weights, cv2.CV_32F, 1, 0)[band]
     gy = cv2.Sobel(weights, cv2.CV_32F, 0, 1)[band]
     shift = 0.5 * (1.0 - weights[band]) / np.maximum(np.hypot(gx, gy), 1e-6)
-    ys, xs = np.nonzero(weights)
-    w = weights[ys, xs]
-    mx = float(w @ xs) + float(weights[band] @ (shift * gx))
-    my = float(w @ ys) + float(weights[band] @ (shift * gy))
+    mx = m["m10"] + float(weights[band] @ (shift * gx))
+    my = m["m01"] + float(weights[band] @ (shift * gy))
     return mx / area, my / area, area
+
+
+def _median(a: np.ndarray) -> float:
+    """np.median of a 1-D array (bit for bit) by one partition, without np.median's general
+    machinery (a fifth of refine's cost on this machine, issue 15)."""
+    n = len(a)
+    k = n // 2
+    if n % 2:
+        return float(np.partition(a, k)[k])
+    part = np.partition(a, (k - 1, k))
+    return float((part[k - 1] + part[k]) / 2)
 
 
 def _binary_centroid(blob: np.ndarray) -> tuple[float, float, float]:
