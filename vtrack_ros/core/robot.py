@@ -92,6 +92,7 @@ class RobotModel:
         self.frame_id = self.model.getFrameId(self.frame)
         self.data = self.model.createData()
         self._kinematics: tuple[bytes, np.ndarray, np.ndarray] | None = None  # q, T_e, J
+        self._joint_names = tuple(self.model.names)[1:]
         self.n = self.model.nv
         if self.model.nq != self.model.nv:
             raise ModelError("only revolute and prismatic joints are supported")
@@ -148,7 +149,9 @@ class RobotModel:
 
     @property
     def joint_names(self) -> list[str]:
-        return list(self.model.names)[1:]
+        """The model's joint names (a new list each call; read from pinocchio once: the
+        controller node asks for them with each joint state)."""
+        return list(self._joint_names)
 
     @property
     def effort_limit(self) -> np.ndarray:

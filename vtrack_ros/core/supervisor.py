@@ -151,7 +151,7 @@ def joint_sample(
     rows = [index[j] for j in joints]
     q = np.array([position[i] for i in rows], dtype=float)
     qd = np.array([velocity[i] for i in rows], dtype=float)
-    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+    if not (np.isfinite(q).all() and np.isfinite(qd).all()):
         return f"non-finite position or velocity {q.tolist()}, {qd.tolist()}"
     return q, qd
 
@@ -167,7 +167,7 @@ def effort_sample(
     if any(j not in index for j in joints):
         return None
     tau = np.array([effort[index[j]] for j in joints], dtype=float)
-    return tau if np.all(np.isfinite(tau)) else None
+    return tau if np.isfinite(tau).all() else None
 
 
 def feature_problem(u: float, v: float, stamp: float, now: float, limits: Limits) -> str | None:
@@ -184,7 +184,7 @@ def feature_problem(u: float, v: float, stamp: float, now: float, limits: Limits
 def result_problem(result: StepResult) -> str | None:
     """Why a core step's result must not be used (non-finite, target behind the camera)."""
     for name in ("tau", "x_hat", "phi_hat", "s_y", "xi"):
-        if not np.all(np.isfinite(getattr(result, name))):
+        if not np.isfinite(getattr(result, name)).all():
             return f"controller produced a non-finite {name}"
     if not (math.isfinite(result.z_hat) and result.z_hat > 0):
         return f"estimated depth {result.z_hat:g} m: the estimate is behind the camera"

@@ -208,14 +208,18 @@ class Recorder(Node):
 
         A subscription made before its publishers existed (reliable, volatile) is made again
         to suit them (best effort, transient local, another type) as long as it has received
-        nothing, so that nothing is recorded twice.
+        nothing, so that nothing is recorded twice. A topic that is recording is settled (its
+        bag connection was made at its first message) and not queried: 15 graph queries
+        every 0.1 s were a quarter of the recorder's CPU in a lockstep demo (issue 15).
         """
         self.drain()
         for topic in self.wanted:
-            publishers = [] if topic in self.skipped else self.get_publishers_info_by_topic(topic)
+            rec = self.topics.get(topic)
+            if topic in self.skipped or (rec is not None and rec.count > 0):
+                continue
+            publishers = self.get_publishers_info_by_topic(topic)
             if not publishers:
                 continue
-            rec = self.topics.get(topic)
             if rec is None:
                 self.subscribe(topic, publishers[0].topic_type, publishers)
                 continue
