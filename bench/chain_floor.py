@@ -1,0 +1,783 @@
+"""The floor of the lockstep chain: one control period of ROS 2 messaging with no work at all.
+
+    python bench/chain_floor.py [--periods 1000] [--warmup 100] [--runs 3] [--domain 91]
+                                [--composed] [--recorder] [--executor events|single_threaded]
+                                [--out docs/results.md]
+
+The lockstep loop is a serial chain over topics, one 10 ms period of sim time at a time
+(sim_bridge/node.py, vtrack_ros/nodes/): the bridge publishes period k (camera image 640x400
+rgb8, 768 000 bytes, and its camera_info, /clock, joint states, the object's ground truth,
+in sim_bridge's order), the vision node answers the image with a feature, the controller
+answers the feature (and the joint state of the same stamp) with an effort command stamped k,
+then its 7 state messages (and every 4th period the markers), and only then does the bridge
+go on to period k + 1. This bench replays exactly that messaging with zero compute: nodes of
+the same names, topics, message types and sizes, QoS (depth 10, reliable; the recorder's deep
+queue), publish order, subscription kinds (the vision's raw image subscription, the polled
+side-node subscriptions of vtrack_ros.nodes.runtime, the recorder's drain every 50 ms) and
+``use_sim_time`` (every node's /clock subscription), the project's Fast DDS profile
+(``use_default_dds_profile``) and ``gc.freeze`` after start-up, but no physics, rendering,
+detection or control: the image is built once and only its stamp changes. Timers of the real
+nodes (diagnostics, lockstep deadline, sync wait) are left out.
+
+Configurations (by default all four, each ``--runs`` times, alternating):
+
+- processes / events: bridge, vision and controller in three processes (this file with the
+  hidden ``--role``), EventsExecutor (the project's default, ``make_executor``);
+- processes / single_threaded: the same with rclpy's SingleThreadedExecutor;
+- composed / events: the three nodes in one process, one executor (what putting the chain in
+  one process would give);
+- processes / events + recorder: a fourth process subscribed to every recorded topic (polled
+  raw subscriptions drained every 50 ms, counted, never written): the recorder's reception load.
+
+``--composed``, ``--recorder`` or ``--executor`` run just that one configuration. Every
+executor spins with ``spin_once(timeout_sec=0.2)`` in a loop, as vtrack_ros.nodes.runtime
+does. Processes run with ``ROS_DOMAIN_ID=--domain`` (91: outside the demo's 100-199) and
+``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``; the bridge starts once every publisher and every
+subscription of every process is matched (60 s at most, else an error naming what is not).
+
+Measured: the bridge's wall time per period (from the start of publishing period k to the
+start of period k + 1, i.e. to the effort command k arriving) over ``--periods`` periods after
+``--warmup``; median, p90, and the real-time-factor ceiling 10 ms / mean period (pooled over
+the runs); the CPU time (utime + stime from ``/proc/PID/stat``, all threads) of each process
+between the first and the last measured period, in ms per period (median over the runs), and
+per run its minor page faults per period: a process whose allocator hands back and maps again
+the pages of each 768 kB image buffer (glibc trimming the heap or mmap-ing large blocks) takes
+hundreds of faults per period, costing CPU and wall time; which of the two a run gets can
+change from run to run. The children inherit the environment (e.g. ``GLIBC_TUNABLES``, then
+named in the section's header). Writes section ``chain-floor`` of ``--out`` when given.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import json
+import os
+import select
+import shlex
+import signal
+import statistics
+import struct
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from itertools import pairwise
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from results import load_average, machine, write_section
+
+PERIOD_NS = 10_000_000  # the bridge's control period [ns] of sim time
+PERIOD_MS = PERIOD_NS / 1e6
+WIDTH, HEIGHT = 640, 400  # the camera image, rgb8: 768 000 bytes
+JOINTS = ["joint1", "joint2", "joint3"]
+PHI_SIZE = 39  # doubles in /vtrack/phi_hat
+MARKERS_EVERY = 4  # the controller's markers_decimation
+RECORDER_DEPTH = 10_000  # the recorder's queue_depth
+DRAIN_PERIOD = 0.05  # s, the recorder's drain_period
+WAKE = 0.2  # s, the spin_once timeout (vtrack_ros.nodes.runtime.WAKE)
+DISCOVERY_TIMEOUT = 60.0  # s for every publisher and subscription to be matched
+STALL = 10.0  # wall s without the awaited effort command: the chain is broken
+ROLES = ("bridge", "vision", "controller", "recorder")
+TICK = os.sysconf("SC_CLK_TCK")
+PR_SET_PDEATHSIG = 1
+
+
+# --- the chain's topology: who publishes what, who takes it ---------------------------------
+
+
+def topology() -> dict[str, tuple[str, tuple[str, ...]]]:
+    """topic -> (publishing role, subscribing roles); /clock's subscribers are the time sources
+    of the nodes with ``use_sim_time`` (every node, the bridge's own too)."""
+    from vtrack_ros import topics
+    from vtrack_ros.nodes import markers
+
+    state = (topics.TIMING, topics.PHI_HAT, topics.IMAGE_ERROR, topics.S_Y, topics.XI,
+             topics.Z_HAT, topics.OBJECT_ESTIMATE, markers.TOPIC)  # fmt: skip
+    return {
+        topics.IMAGE: ("bridge", ("vision",)),
+        topics.CAMERA_INFO: ("bridge", ("vision", "recorder")),
+        topics.CLOCK: ("bridge", ("bridge", "vision", "controller", "recorder")),
+        topics.JOINT_STATES: ("bridge", ("controller", "recorder")),
+        topics.GROUND_TRUTH: ("bridge", ("controller", "recorder")),
+        topics.FEATURE: ("vision", ("controller", "recorder")),
+        topics.EFFORT_COMMAND: ("controller", ("bridge", "recorder")),
+        **{t: ("controller", ("recorder",)) for t in state},
+    }
+
+
+def recorded() -> list[str]:
+    """The recorder's topics (recorder_node.RECORDED) that something here publishes: all but
+    /diagnostics."""
+    from vtrack_ros import topics
+    from vtrack_ros.nodes import markers
+
+    return [t for t in (*topics.RECORDED, markers.TOPIC) if t != topics.DIAGNOSTICS]
+
+
+def index_of(sec: int, nanosec: int) -> int:
+    """Period index of a stamp (period i is stamped (i + 1) * 10 ms)."""
+    return (sec * 1_000_000_000 + nanosec) // PERIOD_NS - 1
+
+
+def cdr_stamp(raw: bytes) -> tuple[int, int]:
+    """(sec, nanosec) of a serialised stamped message: the header comes first, after the
+    4-byte CDR encapsulation."""
+    sec, nanosec = struct.unpack_from("<iI", raw, 4)
+    return sec, nanosec
+
+
+# --- the nodes (child processes) ------------------------------------------------------------
+
+
+def child(args: argparse.Namespace) -> int:
+    """``--role ROLE``: one node (``composed``: all of them) until SIGTERM/SIGINT; JSON events
+    on stdout (ready, then for the bridge measure, end, result)."""
+    from vtrack_ros.nodes.runtime import use_default_dds_profile
+
+    use_default_dds_profile()
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    rclpy.init()
+    roles = [r for r in ROLES if r != "recorder" or args.recorder]
+    mine = roles if args.role == "composed" else [args.role]
+    try:
+        nodes = make_nodes(mine, roles, args)
+        from vtrack_ros.nodes.runtime import freeze_startup_objects
+
+        freeze_startup_objects()
+        executor = make_executor(args.executor)
+        for node in nodes.values():
+            executor.add_node(node)
+        deadline = time.monotonic() + DISCOVERY_TIMEOUT
+        while unmatched := [u for n in nodes.values() for u in n.unmatched()]:
+            if time.monotonic() > deadline:
+                emit(event="error", error=f"not matched after {DISCOVERY_TIMEOUT:g} s: "
+                     + "; ".join(unmatched))  # fmt: skip
+                return 3
+            time.sleep(0.05)
+        emit(event="ready", roles=mine)
+        bridge = nodes.get("bridge")
+        if bridge is None:
+            while executor.context.ok():
+                executor.spin_once(timeout_sec=WAKE)
+            return 0
+        if sys.stdin.readline().strip() != "go":
+            return 0
+        bridge.begin(0)
+        while not bridge.done:
+            executor.spin_once(timeout_sec=WAKE)
+            if time.monotonic() - bridge.progress > STALL:
+                emit(event="error", error=f"no effort command for period {bridge.awaiting} "
+                     f"within {STALL:g} s")  # fmt: skip
+                return 4
+        emit(event="end")
+        emit(event="result", periods_ms=bridge.periods_ms(), stale=bridge.stale)
+        while executor.context.ok():  # the recorder (composed) drains the last periods
+            executor.spin_once(timeout_sec=WAKE)
+        return 0
+    except (ExternalShutdownException, KeyboardInterrupt):
+        return 0
+    finally:
+        rclpy.try_shutdown()
+
+
+def emit(**event: Any) -> None:
+    print(json.dumps(event), flush=True)
+
+
+def make_executor(kind: str) -> Any:
+    """The executor of ``--executor`` (as vtrack_ros.nodes.runtime.make_executor)."""
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.experimental import EventsExecutor
+
+    return EventsExecutor() if kind == "events" else SingleThreadedExecutor()
+
+
+def make_nodes(mine: list[str], roles: list[str], args: argparse.Namespace) -> dict[str, Any]:
+    """The nodes of ``mine`` (roles of this process) in a chain of ``roles``."""
+    from geometry_msgs.msg import Point, PointStamped, Vector3, Vector3Stamped
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import CameraInfo, Image, JointState
+    from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension
+    from visualization_msgs.msg import MarkerArray
+
+    from vtrack_ros import topics
+    from vtrack_ros.nodes import markers
+    from vtrack_ros.nodes.runtime import polled, side_node, take_all, take_newest
+
+    graph = topology()
+    types: dict[str, type] = {
+        topics.IMAGE: Image, topics.CAMERA_INFO: CameraInfo, topics.CLOCK: Clock,
+        topics.JOINT_STATES: JointState, topics.GROUND_TRUTH: PointStamped,
+        topics.FEATURE: PointStamped, topics.EFFORT_COMMAND: JointState,
+        topics.TIMING: Vector3Stamped, topics.IMAGE_ERROR: Vector3Stamped,
+        topics.S_Y: Vector3Stamped, topics.XI: Vector3Stamped, topics.Z_HAT: Vector3Stamped,
+        topics.PHI_HAT: Float64MultiArray, topics.OBJECT_ESTIMATE: PointStamped,
+        markers.TOPIC: MarkerArray,
+    }  # fmt: skip
+    measured = range(args.warmup, args.warmup + args.periods)
+
+    class Role(Node):
+        """A node of the chain that knows what it must be matched with."""
+
+        def __init__(self, name: str) -> None:
+            super().__init__(name, parameter_overrides=[Parameter("use_sim_time", value=True)])
+            self.side: Node | None = None
+            self.checks: list[tuple[str, Callable[[], int], int, str]] = []
+
+        def pub(self, topic: str) -> Any:
+            pub = self.create_publisher(types[topic], topic, 10)
+            wanted = sum(r in roles for r in graph[topic][1])
+            self.checks.append((topic, pub.get_subscription_count, wanted, "subscriptions"))
+            return pub
+
+        def sub(self, topic: str, callback: Callable[[Any], None], raw: bool = False) -> Any:
+            sub = self.create_subscription(types[topic], topic, callback, 10, raw=raw)
+            self.checks.append((topic, sub.get_publisher_count, 1, "publishers"))
+            return sub
+
+        def polled(self, topic: str, qos: QoSProfile | int, raw: bool = False) -> Any:
+            if self.side is None:
+                self.side = side_node(self)
+            sub = polled(self, self.side, types[topic], topic, qos, raw=raw)
+            self.checks.append((topic, sub.get_publisher_count, 1, "publishers"))
+            return sub
+
+        def unmatched(self) -> list[str]:
+            return [
+                f"{self.get_name()} {topic}: {count()}/{wanted} {what}"
+                for topic, count, wanted, what in self.checks
+                if count() < wanted
+            ]
+
+    def stamp_msg(i: int) -> Any:
+        from builtin_interfaces.msg import Time
+
+        sec, nanosec = divmod((i + 1) * PERIOD_NS, 1_000_000_000)
+        return Time(sec=sec, nanosec=nanosec)
+
+    class Bridge(Role):
+        """Publishes period i, waits for the effort command stamped i, goes on."""
+
+        def __init__(self) -> None:
+            super().__init__("sim_bridge")
+            self.pub_clock = self.pub(topics.CLOCK)
+            self.pub_joints = self.pub(topics.JOINT_STATES)
+            self.pub_image = self.pub(topics.IMAGE)
+            self.pub_info = self.pub(topics.CAMERA_INFO)
+            self.pub_truth = self.pub(topics.GROUND_TRUTH)
+            self.sub(topics.EFFORT_COMMAND, self.on_effort)
+            self.image = Image(height=HEIGHT, width=WIDTH, encoding="rgb8", step=3 * WIDTH)
+            self.image.data = bytes(3 * WIDTH * HEIGHT)
+            self.image.header.frame_id = "camera_link"
+            K = [500.0, 0.0, WIDTH / 2, 0.0, 500.0, HEIGHT / 2, 0.0, 0.0, 1.0]
+            self.info = CameraInfo(width=WIDTH, height=HEIGHT, distortion_model="plumb_bob")
+            self.info.header.frame_id = "camera_link"
+            self.info.k, self.info.d = K, [0.0] * 5
+            self.info.r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
+            self.info.p = [*K[:3], 0.0, *K[3:6], 0.0, *K[6:], 0.0]
+            self.awaiting = -1
+            self.starts: list[float] = []  # perf_counter at the start of each measured period
+            self.end = 0.0
+            self.done = False
+            self.stale = 0  # effort commands of another period than the awaited one
+            self.progress = time.monotonic()
+
+        def begin(self, i: int) -> None:
+            """Period i's messages, in sim_bridge's order (image and camera_info first)."""
+            if i == measured.start:
+                emit(event="measure")
+            if i in measured:
+                self.starts.append(time.perf_counter())
+            stamp = stamp_msg(i)
+            self.image.header.stamp = stamp
+            self.pub_image.publish(self.image)
+            self.info.header.stamp = stamp
+            self.pub_info.publish(self.info)
+            self.pub_clock.publish(Clock(clock=stamp))
+            joints = JointState(name=JOINTS, position=[0.1, 0.2, 0.3], velocity=[0.0, 0.0, 0.0],
+                                effort=[0.0, 0.0, 0.0])  # fmt: skip
+            joints.header.stamp = stamp
+            self.pub_joints.publish(joints)
+            truth = PointStamped(point=Point(x=0.5, y=0.1, z=0.2))
+            truth.header.stamp, truth.header.frame_id = stamp, "base_link"
+            self.pub_truth.publish(truth)
+            self.awaiting = i
+
+        def on_effort(self, msg: JointState) -> None:
+            i = index_of(msg.header.stamp.sec, msg.header.stamp.nanosec)
+            if i != self.awaiting:
+                self.stale += 1
+                return
+            self.progress = time.monotonic()
+            if i + 1 == measured.stop:
+                self.end = time.perf_counter()
+                self.done = True
+            else:
+                self.begin(i + 1)
+
+        def periods_ms(self) -> list[float]:
+            t = [*self.starts, self.end]
+            return [1e3 * (b - a) for a, b in pairwise(t)]
+
+    class Vision(Role):
+        """Answers each image (raw, as vision_node) with a feature of its stamp."""
+
+        def __init__(self) -> None:
+            super().__init__("vision")
+            self.pub_feature = self.pub(topics.FEATURE)
+            self.sub(topics.IMAGE, self.on_image, raw=True)
+            self.info_sub = self.polled(topics.CAMERA_INFO, 1, raw=True)
+
+        def on_image(self, raw: bytes) -> None:
+            sec, nanosec = cdr_stamp(raw)
+            take_newest(self.info_sub, raw=True)
+            header = Header(frame_id="camera_link")
+            header.stamp.sec, header.stamp.nanosec = sec, nanosec
+            self.pub_feature.publish(PointStamped(header=header, point=Point(x=320.0, y=200.0)))
+
+    class Controller(Role):
+        """On the feature and the joint state of one stamp: effort command, then the state."""
+
+        def __init__(self) -> None:
+            super().__init__("controller")
+            self.pub_effort = self.pub(topics.EFFORT_COMMAND)
+            vectors = (topics.IMAGE_ERROR, topics.S_Y, topics.XI, topics.Z_HAT, topics.TIMING)
+            self.vec = {t: self.pub(t) for t in vectors}
+            self.pub_object = self.pub(topics.OBJECT_ESTIMATE)
+            self.pub_phi = self.pub(topics.PHI_HAT)
+            self.pub_markers = self.pub(markers.TOPIC)
+            self.sub(topics.JOINT_STATES, self.on_joint_state)
+            self.sub(topics.FEATURE, self.on_feature)
+            self.truth_sub = self.polled(topics.GROUND_TRUTH, 1)
+            self.joint: tuple[int, int] | None = None
+            self.feature: tuple[int, int] | None = None
+            self.answered: tuple[int, int] | None = None
+            self.published = 0
+            self.x_hat = np.array([0.5, 0.1, 0.2])
+            self.ray = (np.zeros(3), np.array([0.0, 0.0, 1.0]))
+
+        def on_joint_state(self, msg: JointState) -> None:
+            self.joint = (msg.header.stamp.sec, msg.header.stamp.nanosec)
+            self.answer(msg.header.stamp)
+
+        def on_feature(self, msg: PointStamped) -> None:
+            self.feature = (msg.header.stamp.sec, msg.header.stamp.nanosec)
+            self.answer(msg.header.stamp)
+
+        def answer(self, stamp: Any) -> None:
+            if self.joint != self.feature or self.joint == self.answered:
+                return
+            self.answered = self.joint
+            command = JointState(name=JOINTS, effort=[0.1, 0.2, 0.3])
+            command.header.stamp = stamp
+            self.pub_effort.publish(command)
+            vec = self.vec
+            vec[topics.TIMING].publish(vector(stamp, 1e-3, 0.01, 0.0))
+            phi = Float64MultiArray(data=[1.0] * PHI_SIZE)
+            phi.layout.dim = [MultiArrayDimension(label="phi_hat", size=PHI_SIZE, stride=1)]
+            self.pub_phi.publish(phi)
+            vec[topics.IMAGE_ERROR].publish(vector(stamp, 1.0, -1.0))
+            vec[topics.S_Y].publish(vector(stamp, 2.0, -2.0))
+            vec[topics.XI].publish(vector(stamp, 0.1, -0.1))
+            vec[topics.Z_HAT].publish(vector(stamp, 0.8))
+            x = PointStamped(point=Point(x=0.5, y=0.1, z=0.2))
+            x.header.stamp, x.header.frame_id = stamp, "base_link"
+            self.pub_object.publish(x)
+            if self.published % MARKERS_EVERY == 0:
+                taken = take_newest(self.truth_sub)
+                p = taken[0].point if taken is not None else Point()
+                truth = np.array([p.x, p.y, p.z])
+                self.pub_markers.publish(
+                    markers.tracking_markers("base_link", stamp, self.x_hat, truth, self.ray, 1.6)
+                )
+            self.published += 1
+
+    def vector(stamp: Any, x: float, y: float = 0.0, z: float = 0.0) -> Vector3Stamped:
+        msg = Vector3Stamped(vector=Vector3(x=x, y=y, z=z))
+        msg.header.stamp = stamp
+        return msg
+
+    class Recorder(Role):
+        """Polled raw subscriptions to every recorded topic, drained every 50 ms and counted."""
+
+        def __init__(self) -> None:
+            super().__init__("recorder")
+            from rclpy.clock import Clock as RclClock
+            from rclpy.clock import ClockType
+
+            qos = QoSProfile(depth=RECORDER_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
+            self.subs = {t: self.polled(t, qos, raw=True) for t in recorded()}
+            self.counts = dict.fromkeys(self.subs, 0)
+            self.reported = False
+            steady = RclClock(clock_type=ClockType.STEADY_TIME)
+            self.create_timer(DRAIN_PERIOD, self.drain, clock=steady)
+
+        def drain(self) -> None:
+            last = None
+            for topic, sub in self.subs.items():
+                for data, _info in take_all(sub, raw=True):
+                    self.counts[topic] += 1
+                    if topic == topics.EFFORT_COMMAND:
+                        last = data
+            done = last is not None and index_of(*cdr_stamp(last)) + 1 >= measured.stop
+            if done and not self.reported:
+                self.reported = True
+                emit(event="recorded", counts=self.counts)
+
+    make = {"bridge": Bridge, "vision": Vision, "controller": Controller, "recorder": Recorder}
+    return {role: make[role]() for role in mine}
+
+
+# --- the orchestrator -----------------------------------------------------------------------
+
+
+class ChainError(RuntimeError):
+    """A run that did not complete (discovery, a stalled chain, a child that died)."""
+
+
+@dataclass(frozen=True)
+class Config:
+    composed: bool
+    executor: str
+    recorder: bool
+
+    @property
+    def label(self) -> str:
+        how = "composed (1 process)" if self.composed else "processes"
+        return f"{how} / {self.executor}" + (" + recorder" if self.recorder else "")
+
+
+ALL = (
+    Config(False, "events", False),
+    Config(False, "single_threaded", False),
+    Config(True, "events", False),
+    Config(False, "events", True),
+)
+
+
+def _die_with_parent() -> None:
+    """In a child before exec: SIGTERM when the bench dies (no node left behind)."""
+    ctypes.CDLL(None).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+
+
+class Child:
+    """One child process, its stdout read as JSON lines."""
+
+    def __init__(self, role: str, cmd: list[str], env: dict[str, str]) -> None:
+        self.role = role
+        # closed by stop(), after the process has exited
+        self.stderr: IO[bytes] = tempfile.TemporaryFile()  # noqa: SIM115
+        self.proc = subprocess.Popen(
+            cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self.stderr, env=env,
+            preexec_fn=_die_with_parent,
+        )  # fmt: skip
+        self.buf = b""
+
+    def line(self) -> bytes | None:
+        if b"\n" in self.buf:
+            line, self.buf = self.buf.split(b"\n", 1)
+            return line
+        return None
+
+    def tail(self, n: int = 15) -> str:
+        self.stderr.seek(0)
+        lines = self.stderr.read().decode(errors="replace").splitlines()[-n:]
+        return "\n".join(f"    {line}" for line in lines)
+
+
+def next_event(children: list[Child], deadline: float) -> tuple[Child, dict[str, Any]]:
+    """The next JSON event any child prints; ChainError on a child's exit, error event or the
+    deadline."""
+    while True:
+        for c in children:
+            line = c.line()
+            if line is None:
+                continue
+            try:
+                event = json.loads(line)
+            except ValueError:
+                continue  # not ours
+            if event.get("event") == "error":
+                raise ChainError(f"{c.role}: {event['error']}")
+            return c, event
+        left = deadline - time.monotonic()
+        if left <= 0:
+            raise ChainError("timed out")
+        ready, _, _ = select.select([c.proc.stdout for c in children], [], [], left)
+        for c in children:
+            if c.proc.stdout in ready:
+                data = os.read(c.proc.stdout.fileno(), 65536)
+                if not data:
+                    c.proc.wait(timeout=5)
+                    raise ChainError(f"{c.role} exited ({c.proc.returncode}):\n{c.tail()}")
+                c.buf += data
+
+
+def proc_stat(pid: int) -> tuple[float, int]:
+    """utime + stime [s] and minor page faults of a process (all its threads)."""
+    stat = Path(f"/proc/{pid}/stat").read_text()
+    fields = stat[stat.rindex(")") + 2 :].split()
+    return (int(fields[11]) + int(fields[12])) / TICK, int(fields[7])
+
+
+def stop(children: list[Child]) -> None:
+    for c in children:
+        if c.proc.poll() is None:
+            c.proc.terminate()
+    for c in children:
+        try:
+            c.proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            c.proc.kill()
+            c.proc.wait()
+        c.stderr.close()
+
+
+def run_once(cfg: Config, args: argparse.Namespace) -> dict[str, Any]:
+    """One run of a configuration: per-period wall times [ms], CPU ms per period per process."""
+    env = {**os.environ, "ROS_DOMAIN_ID": str(args.domain), "PYTHONUNBUFFERED": "1",
+           "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}  # fmt: skip
+    base = [sys.executable, str(Path(__file__).resolve()), "--executor", cfg.executor,
+            "--periods", str(args.periods), "--warmup", str(args.warmup)]  # fmt: skip
+    if cfg.recorder:
+        base.append("--recorder")
+    roles = [r for r in ROLES if r != "recorder" or cfg.recorder]
+    spawn = ["composed"] if cfg.composed else roles
+    children: list[Child] = []
+    try:
+        for role in spawn:
+            children.append(Child(role, [*base, "--role", role], env))
+        by_role = {c.role: c for c in children}
+        bridge = by_role.get("bridge") or by_role["composed"]
+        waiting = set(spawn)
+        deadline = time.monotonic() + DISCOVERY_TIMEOUT + 15  # + start-up (imports)
+        while waiting:
+            try:
+                c, event = next_event(children, deadline)
+            except ChainError as exc:
+                if str(exc) == "timed out":
+                    raise ChainError(f"discovery: no ready from {sorted(waiting)}") from None
+                raise
+            if event["event"] == "ready":
+                waiting.discard(c.role)
+        bridge.proc.stdin.write(b"go\n")
+        bridge.proc.stdin.flush()
+        deadline = time.monotonic() + max(120.0, 0.1 * (args.warmup + args.periods))
+        stat0: dict[str, tuple[float, int]] = {}
+        stat1: dict[str, tuple[float, int]] = {}
+        result: dict[str, Any] | None = None
+        counts: dict[str, int] | None = None
+        while result is None or (cfg.recorder and counts is None):
+            try:
+                c, event = next_event(children, deadline)
+            except ChainError as exc:
+                if result is not None and str(exc) == "timed out":
+                    break  # the recorder's count is a check only
+                raise
+            kind = event["event"]
+            if kind in ("measure", "end"):
+                sample = {x.role: proc_stat(x.proc.pid) for x in children}
+                (stat0 if kind == "measure" else stat1).update(sample)
+                if kind == "end":
+                    deadline = time.monotonic() + 15.0
+            elif kind == "result":
+                result = event
+            elif kind == "recorded":
+                counts = event["counts"]
+        assert result is not None
+        n = args.periods
+        cpu = {r: 1e3 * (stat1[r][0] - stat0[r][0]) / n for r in stat1}
+        faults = {r: (stat1[r][1] - stat0[r][1]) / n for r in stat1}
+        return {"periods_ms": result["periods_ms"], "stale": result["stale"], "cpu": cpu,
+                "faults": faults, "recorded": counts}  # fmt: skip
+    finally:
+        stop(children)
+
+
+def summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """Pooled period statistics and median CPU per process over a configuration's runs."""
+    pooled = [p for r in runs for p in r["periods_ms"]]
+    mean = statistics.fmean(pooled)
+    cpu_roles = {k for r in runs for k in r["cpu"]}
+    return {
+        "median": statistics.median(pooled),
+        "p90": statistics.quantiles(pooled, n=10)[8],
+        "mean": mean,
+        "rtf": PERIOD_MS / mean,
+        "rtf_runs": [PERIOD_MS / statistics.fmean(r["periods_ms"]) for r in runs],
+        "cpu": {k: statistics.median(r["cpu"][k] for r in runs) for k in cpu_roles},
+        "cpu_total": statistics.median(sum(r["cpu"].values()) for r in runs),
+        "stale": sum(r["stale"] for r in runs),
+        "recorded": [r["recorded"] for r in runs if r.get("recorded")],
+    }
+
+
+def roles_text(cfg: Config, values: dict[str, float], fmt: str) -> str:
+    """Per-process figures of one run, in ROLES order (``composed``: the one process)."""
+    if cfg.composed:
+        return format(values["composed"], fmt)
+    return " / ".join(format(values[r], fmt) for r in ROLES if r in values)
+
+
+def report(
+    results: dict[Config, list[dict[str, Any]]], args: argparse.Namespace, load: tuple[str, str]
+) -> str:
+    """The markdown section ``chain-floor``."""
+    head = ["configuration", "median ms/period", "p90 ms", "RTF ceiling (10 ms / mean)",
+            "RTF per run", "CPU ms/period: bridge", "vision", "controller", "recorder",
+            "all processes", "cores busy"]  # fmt: skip
+    rows = []
+    per_run = []
+    notes = []
+    for cfg, runs in results.items():
+        if not runs:
+            rows.append([cfg.label, "no run completed", *[""] * (len(head) - 2)])
+            continue
+        s = summary(runs)
+        cpu = s["cpu"]
+        per_role = (
+            ["(one process)", "", "", ""]
+            if cfg.composed
+            else [f"{cpu[r]:.2f}" if r in cpu else "—" for r in ROLES]
+        )
+        rows.append([
+            cfg.label, f"**{s['median']:.3f}**", f"{s['p90']:.3f}", f"**{s['rtf']:.1f}x**",
+            " / ".join(f"{x:.1f}" for x in s["rtf_runs"]), *per_role, f"{s['cpu_total']:.2f}",
+            f"{s['cpu_total'] / s['mean']:.2f}",
+        ])  # fmt: skip
+        for i, r in enumerate(runs):
+            per_run.append([
+                cfg.label, str(i + 1), f"{statistics.median(r['periods_ms']):.3f}",
+                f"{statistics.fmean(r['periods_ms']):.3f}", roles_text(cfg, r["cpu"], ".2f"),
+                roles_text(cfg, r["faults"], ".0f"),
+            ])  # fmt: skip
+        if len(runs) < args.runs:
+            notes.append(f"{cfg.label}: {args.runs - len(runs)} run(s) failed (see stderr)")
+        if s["stale"]:
+            notes.append(f"{cfg.label}: {s['stale']} effort commands of another period")
+        took = sorted({sum(counts.values()) for counts in s["recorded"]})
+        if took:
+            each = " / ".join(str(t) for t in took)
+            notes.append(
+                f"{cfg.label}: up to its drain of the last effort command, the recorder took "
+                f"{each} messages in {len(s['recorded'])} run(s) "
+                f"({took[-1] / (args.warmup + args.periods):.2f} per period) on "
+                f"{len(s['recorded'][0])} topics"
+            )
+    table = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    table += ["| " + " | ".join(r) + " |" for r in rows]
+    head2 = ["configuration", "run", "median ms", "mean ms",
+             "CPU ms/period (bridge / vision / controller / recorder)",
+             "minor page faults/period (same order)"]  # fmt: skip
+    table2 = ["| " + " | ".join(head2) + " |", "|" + "---|" * len(head2)]
+    table2 += ["| " + " | ".join(r) + " |" for r in per_run]
+    argv = shlex.join(args.argv)
+    tunables = os.environ.get("GLIBC_TUNABLES")
+    text = [
+        "### Chain floor: the lockstep chain's ROS 2 messaging alone",
+        f"{machine()}; load average {load[0]} at the start, {load[1]} at the end; "
+        f"`{'GLIBC_TUNABLES=' + tunables + ' ' if tunables else ''}"
+        f"python bench/chain_floor.py{' ' + argv if argv else ''}`: {args.periods} measured "
+        f"periods after {args.warmup} of warm-up, {args.runs} run(s) per configuration, "
+        "alternating.",
+        "\n".join(table),
+        "What this is: the wall time of one 10 ms control period of the lockstep chain when no "
+        "process does any work but its messaging: the bridge publishes the period's messages "
+        "(a 768 kB rgb8 image, its camera_info, /clock, joint states, ground truth), the "
+        "vision node answers the image with a feature, the controller answers it with the "
+        "effort command (then its state topics), and the bridge waits for that command before "
+        "the next period; same topics, types, sizes, QoS, publish order, subscription kinds, "
+        "/clock time sources and Fast DDS profile as the nodes, no physics, rendering, "
+        "detection or control. The lockstep loop's real-time factor cannot exceed 10 ms / "
+        "this period (the RTF ceiling), before any of that work is added; against the 3x goal "
+        "(3.33 ms per period for the whole chain), the median period is what messaging alone "
+        "takes of that budget. Median and p90 are pooled over the runs; CPU is utime + stime "
+        "of each process (all threads, /proc) between the first and the last measured period, "
+        "median over the runs; cores busy: all processes' CPU per period / the mean period "
+        f"(of the machine's {os.cpu_count()}).",
+        "Per run (minor page faults from /proc over the same periods; a process that maps "
+        "fresh pages for each 768 kB image buffer pays for it in CPU and in the period):",
+        "\n".join(table2),
+    ]
+    if tunables:
+        text.append(
+            "`GLIBC_TUNABLES` (trim and mmap thresholds of 256 MB) keeps freed image buffers in "
+            "the heap: without it this bench's vision process, which drops each image at once, "
+            "was handed fresh pages for some runs' images (about 530 minor faults a period, "
+            "2-3 ms of CPU; bimodal from run to run), while the real vision node took 0-2 "
+            "faults a second over three lockstep demos (2026-12-22, AMD EPYC), so with it the "
+            "floor is the nodes' case."
+        )
+    if notes:
+        text.append("Notes: " + "; ".join(notes) + ".")
+    return "\n\n".join(text)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--periods", type=int, default=1000, help="measured periods per run")
+    p.add_argument("--warmup", type=int, default=100, help="periods before measuring")
+    p.add_argument("--runs", type=int, default=3, help="runs of each configuration")
+    p.add_argument("--composed", action="store_true", help="only: all nodes in one process")
+    p.add_argument("--recorder", action="store_true", help="only: with a recorder process")
+    p.add_argument("--executor", choices=("events", "single_threaded"),
+                   help="only this executor (default events)")  # fmt: skip
+    p.add_argument("--domain", type=int, default=91, help="ROS_DOMAIN_ID of the nodes")
+    p.add_argument("--out", type=Path, help="results file to write section chain-floor into")
+    p.add_argument("--role", choices=(*ROLES, "composed"), help=argparse.SUPPRESS)
+    args = p.parse_args(argv)
+    args.argv = argv if argv is not None else sys.argv[1:]
+    if args.role:
+        args.executor = args.executor or "events"
+        return child(args)
+    if args.periods < 2 or args.warmup < 1 or args.runs < 1:
+        p.error("--periods >= 2, --warmup >= 1, --runs >= 1")
+    if args.composed or args.recorder or args.executor:
+        configs: tuple[Config, ...] = (
+            Config(args.composed, args.executor or "events", args.recorder),
+        )
+    else:
+        configs = ALL
+    load0 = load_average()
+    results: dict[Config, list[dict[str, Any]]] = {cfg: [] for cfg in configs}
+    failed = False
+    for i in range(args.runs):
+        for cfg in configs:
+            print(f"run {i + 1}/{args.runs}: {cfg.label}", file=sys.stderr, flush=True)
+            t0 = time.monotonic()
+            try:
+                r = run_once(cfg, args)
+            except KeyboardInterrupt:
+                print("interrupted", file=sys.stderr)
+                return 130
+            except ChainError as exc:
+                print(f"  failed: {exc}", file=sys.stderr, flush=True)
+                failed = True
+                continue
+            rtf = PERIOD_MS / statistics.fmean(r["periods_ms"])
+            took = time.monotonic() - t0
+            median = statistics.median(r["periods_ms"])
+            print(f"  median {median:.3f} ms, RTF ceiling {rtf:.1f}x ({took:.1f} s)",
+                  file=sys.stderr, flush=True)  # fmt: skip
+            results[cfg].append(r)
+    text = report(results, args, (load0, load_average()))
+    print(text)
+    if args.out:
+        write_section(args.out, "chain-floor", text)
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
