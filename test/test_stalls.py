@@ -18,10 +18,14 @@ Asserted from the bag: tracking had converged before the stall (image error RMS 
 last second < 2 px; measured 0.22-0.35 px); in the first second after resume every command
 |τ| ≤ 1.2 |τ_hold(q)|, the hold torque at the recorded q (gravity compensation with the
 recorded φ̂; in lockstep tracking of this circle |τ|/|τ_hold| stays in 0.992–1.008; measured
-after a controller stall 1.065-1.093 in 10 runs, the arm 6-8 px off the target on resume,
-after a bridge stall 1.009-1.012; before the fix of the stall handling 5.6); the image error
-back below 2 px within 0.2 s of resume (measured 0.07-0.08 s after a controller stall, never
-above it after a bridge stall) and staying there.
+after a controller stall 1.033-1.215 in 33 runs of 2026-12-22 (14 on ed8a6e2, 19 after the
+issue-15 changes of that day; the same spread on both), the arm 5-18 px off the target on
+resume as the circle's phase at the stall has it, after a bridge stall 1.009-1.012; before
+the fix of the stall handling 5.6); the image error back below 2 px within 0.35 s of resume
+(measured 0.06-0.27 s after a controller stall, never above it after a bridge stall) and
+staying there. (Of those runs three failed otherwise: twice, once on each tree, the bridge
+stalled with the controller, its log "physics 0.30-0.32 s behind the wall clock", so the
+commands had no gap; once on a check whose output was not kept. Left for an issue.)
 """
 
 from __future__ import annotations
@@ -44,9 +48,9 @@ STALL = 0.3  # wall s
 TRACKED = 2.0  # sim s of tracking before the stall (converged: the transient is over in 0.5 s)
 DURATION = 12.0  # sim s; the realtime bridge holds the arm until the first command (1.2-2.3 s)
 CONVERGED_PX = 2.0
-BACK_WITHIN = 0.2  # sim s: the error under CONVERGED_PX again (measured 0.07-0.08 s)
+BACK_WITHIN = 0.35  # sim s: the error under CONVERGED_PX again (measured 0.06-0.27 s)
 AFTER = 1.0  # sim s after resume whose torques are checked
-TORQUE_MARGIN = 0.2  # |τ| ≤ (1 + this) |τ_hold(q)| after resume (measured 0.065-0.093)
+TORQUE_MARGIN = 0.3  # |τ| ≤ (1 + this) |τ_hold(q)| after resume (measured 0.033-0.215)
 # what `vtrack demo --realtime --timer` sets (not its nice -10: these processes are the
 # test harness's)
 REALTIME_TIMER = realtime_parameters(timer=True)
