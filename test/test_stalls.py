@@ -4,7 +4,8 @@
 At a real-time factor of 1 (0.3 s of sim time stalled). On a 2-core AMD EPYC, before the
 nodes' CPU per period was cut (issue 15), the loop at 1x often did not track (6 of 10 runs
 failed) and these tests ran the bridge at 0.5; after the cut, 10 of 10 runs of each passed at
-1x, tracking at 0.22-0.35 px before the stall.
+1x, tracking at 0.22-0.35 px before the stall (33 later runs of the controller stall met a tail
+the bounds below now hold).
 
 Time mode: the bridge in ``realtime`` (sim time paced to the wall clock, /clock), the controller
 on its own timer (``sync_inputs: false``, as with a hardware driver). In lockstep a stalled
