@@ -117,7 +117,7 @@ def B_dot(
 def solve_2x2(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     """A⁻¹ b (2,) for A (2, 2) and b (2,), by the adjugate over the determinant: numpy's general
     solve costs 20 µs at this size (AMD EPYC), this 3 µs; raises LinAlgError, as numpy does,
-    for a singular A. Differs from LAPACK's LU by rounding only (test_equations)."""
+    for a singular A. Differs from LAPACK's LU by rounding only (test_core_identities)."""
     (a, c), (d, e) = A.tolist()
     det = a * e - c * d
     if det == 0.0 or det != det:
