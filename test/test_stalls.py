@@ -26,7 +26,13 @@ the fix of the stall handling 5.6); the image error back below 2 px within 0.35 
 (measured 0.06-0.27 s after a controller stall, never above it after a bridge stall) and
 staying there. (Of those runs three failed otherwise: twice, once on each tree, the bridge
 stalled with the controller, its log "physics 0.30-0.32 s behind the wall clock", so the
-commands had no gap; once on a check whose output was not kept. Left for an issue.)
+commands had no gap; once on a check whose output was not kept.) The bridge stalling along is
+Fast DDS's shared-memory transport: a process stopped while it holds the mutex of its own
+port blocks every writer that pushes to it; a stack dump of the bridge 0.12 s into such a
+stall showed its publish of camera_info in ``boost::interprocess::interprocess_mutex::lock``
+under ``SharedMemManager::Port::try_push`` (2026-12-22). The controller test then stalls the
+controller once more (sim time went on less than half the stall: nothing of the controller's
+stall was tested), printing so.
 """
 
 from __future__ import annotations
@@ -139,17 +145,20 @@ def check_after_resume(rec: Recording, resume: float, before: float) -> dict[str
 @pytest.mark.timeout(150)
 def test_a_stalled_controller_comes_back_without_a_torque_spike(system):
     system.start(DURATION, **REALTIME_TIMER)
-    before, _ = stall(system, "controller")
+    before, after = stall(system, "controller")
+    if after - before < 0.5 * STALL:  # the bridge stalled along (module docstring): again
+        print(f"sim time went on {after - before:.3f} s over the stall: the bridge stalled too")
+        before, after = stall(system, "controller")
     rec = system.finish()
 
     t_cmd, _ = series(rec, "effort_command")
     gaps = np.flatnonzero(np.diff(t_cmd) > 10 * PERIOD)  # the stall in the commands' stamps
     print("command gaps [s]:", [(round(t_cmd[i], 3), round(t_cmd[i + 1] - t_cmd[i], 3))
                                 for i in gaps])  # fmt: skip
+    gaps = gaps[t_cmd[gaps] >= before - 0.1]  # the stall's (a stall the bridge shared has none)
     assert len(gaps) >= 1
     stalled = gaps[np.argmax(np.diff(t_cmd)[gaps])]
     resume = t_cmd[stalled + 1]
-    assert t_cmd[stalled] >= before - 0.1
     check_after_resume(rec, resume, before)
 
 
