@@ -14,12 +14,13 @@ Physics (one :class:`Arm` per Bullet client, DIRECT mode, fixed base, gravity �
   URDF's ``<transmission>``, read by :class:`RobotModel`) and the viscous friction b
   (``<dynamics damping>``) are represented exactly: each step the acceleration of the arm with
   armature, q̈ = (H + diag(I_a))⁻¹ (τ − c − b q̇), comes from pinocchio's ABA of the same URDF
-  (which has I_a), and Bullet is given τ_pb = τ − b q̇ − I_a q̈. Bullet then computes
-  H_pb⁻¹ (τ_pb − c_pb), which is that same q̈ where its H_pb, c_pb are the URDF's H, c, and
-  integrates it (semi-implicit Euler). Only a joint-limit contact, which Bullet resolves
-  without knowing I_a, departs from this, and a link whose inertia Bullet had to repair
-  (below) by what the repair changes. (Until issue 15, Bullet's own H_pb and c_pb and a linear
-  solve gave q̈: 76-82 -> 28 us a physics step on the AMD EPYC; test_sim_world compares.)
+  (:meth:`RobotModel.forward_dynamics`, which has I_a and b), and Bullet is given
+  τ_pb = τ − b q̇ − I_a q̈. Bullet then computes H_pb⁻¹ (τ_pb − c_pb), which is that same q̈
+  where its H_pb, c_pb are the URDF's H, c, and integrates it (semi-implicit Euler). Only a
+  joint-limit contact, which Bullet resolves without knowing I_a, departs from this, and a
+  link whose inertia Bullet had to repair (below) by what the repair changes. (Until issue
+  15, Bullet's own H_pb and c_pb and a linear solve gave q̈: 76-82 -> 28 us a physics step
+  on the AMD EPYC; test_sim_world compares.)
 - Commanded torques τ are clipped to the URDF's effort limits; that clipped τ is the
   "applied effort" reported.
 - A URDF inertia that is not physically possible (principal moments breaking the triangle
@@ -44,7 +45,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pinocchio as pin
 import pybullet
 from pybullet_utils.bullet_client import BulletClient
 
@@ -140,9 +140,9 @@ class Arm:
             self.body, self.joints, pybullet.VELOCITY_CONTROL, forces=[0.0] * n
         )
         self._has_armature = bool(np.any(self.armature))
-        # the arm's q̈ with armature: pinocchio's ABA (it has I_a) of the same URDF, in its
-        # joint order (None: Bullet's order is the model's)
-        self._aba = partial(pin.aba, model.model, model.model.createData())
+        # the arm's q̈ with armature (RobotModel.forward_dynamics: pinocchio's ABA, with I_a and
+        # b) in the model's joint order (None: Bullet's order is the model's)
+        self._dynamics = model.forward_dynamics
         identity = order == list(range(n))
         self._to_model = None if identity else np.argsort(order)
         self._from_model = None if identity else np.array(order)
@@ -176,10 +176,10 @@ class Arm:
         applied = tau - self.friction * dq
         if self._has_armature:  # without armature Bullet's own dynamics are the arm's
             if self._to_model is None:
-                acc = self._aba(q, dq, applied)
+                acc = self._dynamics(q, dq, tau)
             else:
                 i = self._to_model
-                acc = self._aba(q[i], dq[i], applied[i])[self._from_model]
+                acc = self._dynamics(q[i], dq[i], tau[i])[self._from_model]
             applied = applied - self.armature * acc
         self._torque(forces=applied.tolist())
         self._step()

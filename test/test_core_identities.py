@@ -243,7 +243,8 @@ def test_kinematics_is_kept_for_the_same_q_only():
 
 
 def test_small_solves_match_numpy():
-    """solve_2x2 (the observer's B₃B₃ᵀ system), the rate fit's Gram inverse and
+    """inverse_2x2 (the observer's B₃B₃ᵀ system, D̂'s damped pseudo-inverse), the rate fit's
+    Gram inverse and
     Camera.project's pose inverse, written out for speed (issue 15), agree with numpy's general
     routines to rounding; singular systems raise LinAlgError as numpy's do."""
     from vtrack_ros.core.estimators import _inverse_gram
@@ -251,13 +252,13 @@ def test_small_solves_match_numpy():
     rng = np.random.default_rng(15)
     for _ in range(CASES):
         A, b = rng.normal(size=(2, 2)), rng.normal(size=2)
-        np.testing.assert_allclose(jac.solve_2x2(A, b), np.linalg.solve(A, b), rtol=1e-10)
+        np.testing.assert_allclose(jac.inverse_2x2(A) @ b, np.linalg.solve(A, b), rtol=1e-10)
         for m in (2, 3):
             V = rng.normal(size=(10, m))
             G = V.T @ V
             np.testing.assert_allclose(_inverse_gram(G), np.linalg.inv(G), rtol=1e-9, atol=1e-12)
     with pytest.raises(np.linalg.LinAlgError):
-        jac.solve_2x2(np.array([[1.0, 2.0], [2.0, 4.0]]), np.ones(2))
+        jac.inverse_2x2(np.array([[1.0, 2.0], [2.0, 4.0]]))
     with pytest.raises(np.linalg.LinAlgError):
         _inverse_gram(np.ones((3, 3)))
     robot, camera = arm3()

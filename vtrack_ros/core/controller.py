@@ -255,7 +255,7 @@ class TrackingController:
         if Bd is None:
             Bd = jac.B_dot(self.camera, T_e, J, y, qd, yd)
         B3 = B[:, :3]
-        return B3.T @ jac.solve_2x2(B3 @ B3.T, -Bd @ xh - self.K4 * xi), xi
+        return B3.T @ (jac.inverse_2x2(B3 @ B3.T) @ (-Bd @ xh - self.K4 * xi)), xi
 
     def nominal_acceleration(
         self,

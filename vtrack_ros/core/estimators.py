@@ -17,20 +17,20 @@ from operator import itemgetter
 
 import numpy as np
 
+from vtrack_ros.core.jacobians import inverse_2x2
+
 
 def _inverse_gram(G: np.ndarray) -> np.ndarray:
-    """G⁻¹ (m, m) of a symmetric positive definite Gram matrix G, m = 2 or 3, by its adjugate
-    in floats: numpy's general solve costs 20 µs at this size (AMD EPYC, issue 15). Raises
-    LinAlgError for a singular G."""
+    """G⁻¹ (m, m) of a symmetric positive definite Gram matrix G, m = 2
+    (:func:`~vtrack_ros.core.jacobians.inverse_2x2`) or 3, by its adjugate in floats: numpy's
+    general solve costs 20 µs at this size (AMD EPYC, issue 15). Raises LinAlgError for a
+    singular G."""
     if len(G) == 2:
-        (a, b), (_, d) = G.tolist()
-        det = a * d - b * b
-        adj = [[d, -b], [-b, a]]
-    else:
-        (a, b, c), (_, d, e), (_, _, f) = G.tolist()
-        A, B, C = d * f - e * e, c * e - b * f, b * e - c * d  # cofactors of the first row
-        det = a * A + b * B + c * C
-        adj = [[A, B, C], [B, a * f - c * c, b * c - a * e], [C, b * c - a * e, a * d - b * b]]
+        return inverse_2x2(G)
+    (a, b, c), (_, d, e), (_, _, f) = G.tolist()
+    A, B, C = d * f - e * e, c * e - b * f, b * e - c * d  # cofactors of the first row
+    det = a * A + b * B + c * C
+    adj = [[A, B, C], [B, a * f - c * c, b * c - a * e], [C, b * c - a * e, a * d - b * b]]
     if not det > 0.0:
         raise np.linalg.LinAlgError("singular Gram matrix")
     return np.array(adj) / det

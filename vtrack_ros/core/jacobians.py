@@ -114,31 +114,24 @@ def B_dot(
     )
 
 
-def solve_2x2(A: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """A⁻¹ b (2,) for A (2, 2) and b (2,), by the adjugate over the determinant: numpy's general
-    solve costs 20 µs at this size (AMD EPYC), this 3 µs; raises LinAlgError, as numpy does,
-    for a singular A. Differs from LAPACK's LU by rounding only (test_core_identities)."""
-    (a, c), (d, e) = A.tolist()
-    det = a * e - c * d
+def inverse_2x2(A: np.ndarray) -> np.ndarray:
+    """A⁻¹ (2, 2) by the adjugate over the determinant: numpy's general routines cost 15-20 µs
+    at this size (AMD EPYC, issue 15), this 3 µs. Raises LinAlgError, as numpy does, for a
+    singular A (test_core_identities compares with numpy)."""
+    (a, b), (c, d) = A.tolist()
+    det = a * d - b * c
     if det == 0.0 or det != det:
         raise np.linalg.LinAlgError("Singular matrix")
-    r0, r1 = b.tolist()
-    return np.array([(e * r0 - c * r1) / det, (a * r1 - d * r0) / det])
+    return np.array([[d / det, -b / det], [-c / det, a / det]])
 
 
 def damped_pinv(A: np.ndarray, damping: float) -> np.ndarray:
     """Aᵀ (A Aᵀ + μ² I)⁻¹ (A is k × m with k ≤ m): the right pseudo-inverse, damped by μ.
 
-    For k = 2 (the image task, three times a control step) the inverse is the adjugate over
-    the determinant, a fraction of numpy's general inverse's cost at this size.
+    For k = 2 (the image task, three times a control step) the inverse is
+    :func:`inverse_2x2`, a fraction of numpy's general inverse's cost at this size.
     """
     AAt = A @ A.T
     k = AAt.shape[0]
-    if k != 2:
-        AAt.flat[:: k + 1] += damping**2  # + μ² I
-        return A.T @ np.linalg.inv(AAt)
-    (a, b), (c, d) = AAt.tolist()
-    mu2 = damping**2
-    a, d = a + mu2, d + mu2
-    det = a * d - b * c
-    return A.T @ np.array([[d / det, -b / det], [-c / det, a / det]])
+    AAt.flat[:: k + 1] += damping**2  # + μ² I
+    return A.T @ (inverse_2x2(AAt) if k == 2 else np.linalg.inv(AAt))

@@ -127,15 +127,16 @@ class PhysicalSet:
         λ_min(J̃ + ΔJ̃) ≥ λ_min(J̃) − ‖ΔJ̃‖_F from the last point where they were computed
         (``hints["reference"]``) already shows every body inside (φ̂ moves little in a step)."""
         bodies = phi[: 10 * self.n].reshape(self.n, 10)
-        scale2 = self.scaling[:, :, None] * self.scaling[:, None, :]  # J̃ = A J A entrywise
+        if "gram" not in self.hints:  # fixed by the scaling: made once, kept in hints
+            scale2 = self.scaling[:, :, None] * self.scaling[:, None, :]  # J̃ = A J A entrywise
+            # ‖ΔJ̃_i‖_F² = Δφ_i G_i Δφ_iᵀ, G_i = M_i M_iᵀ (10, 10), M_i = E ⊙ A_i A_iᵀ: a
+            # batched quadratic form (numpy's per-call cost, issue 15)
+            M = _E_FLAT[None] * scale2.reshape(self.n, 1, 16)
+            self.hints["scale2"], self.hints["gram"] = scale2, M @ M.transpose(0, 2, 1)
+        scale2 = self.hints["scale2"]
         light = bodies[:, 0] < self.min_mass
         reference = self.hints.get("reference")
         if reference is not None and not light.any():
-            # ‖ΔJ̃_i‖_F² = Δφ_i G_i Δφ_iᵀ, G_i = M_i M_iᵀ (10, 10), M_i = E ⊙ A_i A_iᵀ: a
-            # batched quadratic form, kept in hints (numpy's per-call cost, issue 15)
-            if "gram" not in self.hints:
-                M = _E_FLAT[None] * scale2.reshape(self.n, 1, 16)
-                self.hints["gram"] = M @ M.transpose(0, 2, 1)
             d = bodies - reference[0]
             norm2 = (d[:, None, :] @ self.hints["gram"])[:, 0, :] * d
             if (reference[1] - np.sqrt(norm2.sum(axis=1)) >= -TOL).all():
