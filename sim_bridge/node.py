@@ -65,6 +65,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.serialization import serialize_message
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import CameraInfo, Image, JointState
@@ -74,7 +75,7 @@ from sim_bridge.pacing import Pacer
 from sim_bridge.params import PARAMS, camera_link, multiple, world_config
 from sim_bridge.render import encode
 from sim_bridge.world import World
-from vtrack_ros import topics
+from vtrack_ros import cdr, topics
 from vtrack_ros.core.plant import Actuator
 from vtrack_ros.core.robot import ModelError
 from vtrack_ros.nodes.params import ParameterError, declare, watch
@@ -163,6 +164,7 @@ class SimBridge(Node):
         self.stamped_commands = False  # a JointState command came: arrays no longer answer
         self.finished = False  # ``duration`` reached
         self.camera_info = self._camera_info()
+        self._info_raw = serialize_message(self.camera_info)  # stamped per frame (cdr)
 
         self.pub_clock = self.create_publisher(ClockMsg, topics.CLOCK, 10)
         self.pub_joints = self.create_publisher(JointState, topics.JOINT_STATES, 10)
@@ -477,12 +479,12 @@ class SimBridge(Node):
         self.pub_diagnostics.publish(msg)
 
     def _publish_clock(self, stamp: TimeMsg) -> None:
-        self.pub_clock.publish(ClockMsg(clock=stamp))
+        self.pub_clock.publish(cdr.clock((stamp.sec, stamp.nanosec)))
 
     def _publish(self, stamp: TimeMsg, clock: bool) -> None:
         """Period ``stamp``'s messages; the camera frame first: the vision node's detection
-        is the longest link of the lockstep chain, and it starts while the rest goes out
-        (issue 15)."""
+        is the longest link of the lockstep chain, and it starts while the rest goes out.
+        All serialised by :mod:`vtrack_ros.cdr` (issue 15)."""
         world = self.world
         if self.k % self.frame_every == 0:
             image = world.capture()
@@ -494,33 +496,24 @@ class SimBridge(Node):
         self.sampled[(stamp.sec, stamp.nanosec)] = world.steps
         if len(self.sampled) > SAMPLES_KEPT:
             del self.sampled[next(iter(self.sampled))]
+        at = (stamp.sec, stamp.nanosec)
         if not self.paused:
             q, dq, tau = world.state()
-            msg = JointState(
-                name=world.joint_names,
-                position=q.tolist(),
-                velocity=dq.tolist(),
-                effort=tau.tolist(),
+            self.pub_joints.publish(
+                cdr.joint_state(at, world.joint_names, q.tolist(), dq.tolist(), tau.tolist())
             )
-            msg.header.stamp = stamp
-            self.pub_joints.publish(msg)
-        truth = PointStamped()
-        truth.header.stamp = stamp
-        truth.header.frame_id = world.base_frame
-        truth.point.x, truth.point.y, truth.point.z = (float(v) for v in world.target())
-        self.pub_truth.publish(truth)
+        self.pub_truth.publish(cdr.stamped_xyz(at, world.base_frame, world.target().tolist()))
 
     def _publish_image(self, image: np.ndarray, stamp: TimeMsg) -> None:
         encoding = self.params["image.encoding"]
         data, step = encode(image, encoding)
         height, width = image.shape[:2]
-        msg = Image(height=height, width=width, encoding=encoding, is_bigendian=0, step=step)
-        msg.data = data
-        msg.header.stamp = stamp
-        msg.header.frame_id = camera_link(self.params)
-        self.pub_image.publish(msg)
-        self.camera_info.header.stamp = stamp
-        self.pub_info.publish(self.camera_info)
+        at = (stamp.sec, stamp.nanosec)
+        prefix = cdr.image_prefix(
+            at, camera_link(self.params), height, width, encoding, step, len(data)
+        )
+        self.pub_image.publish(b"".join((prefix, data)))
+        self.pub_info.publish(cdr.with_stamp(self._info_raw, at))
 
     def _camera_info(self) -> CameraInfo:
         cam = self.world.camera

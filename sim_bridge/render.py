@@ -229,15 +229,16 @@ class ImageEffects:
 ENCODINGS = ("rgb8", "bayer_rggb8")
 
 
-def encode(image: np.ndarray, encoding: str) -> tuple[bytes, int]:
-    """The bytes of an (H, W, 3) rgb8 frame in ``encoding`` and its row step [bytes].
+def encode(image: np.ndarray, encoding: str) -> tuple[memoryview, int]:
+    """The bytes of an (H, W, 3) rgb8 frame in ``encoding`` (a flat view: no copy for rgb8)
+    and its row step [bytes].
 
     ``bayer_rggb8``: the colour filter mosaic of a raw camera, one byte a pixel (a third of
     the bytes to move): R at even rows and columns, B at odd rows and columns, G elsewhere.
     """
     if encoding == "rgb8":
-        return image.tobytes(), 3 * image.shape[1]
+        return memoryview(np.ascontiguousarray(image).reshape(-1)), 3 * image.shape[1]
     mosaic = image[:, :, 1].copy()
     mosaic[0::2, 0::2] = image[0::2, 0::2, 0]
     mosaic[1::2, 1::2] = image[1::2, 1::2, 2]
-    return mosaic.tobytes(), image.shape[1]
+    return memoryview(mosaic.reshape(-1)), image.shape[1]

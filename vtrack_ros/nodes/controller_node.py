@@ -34,7 +34,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, JointState
 from std_msgs.msg import Float64MultiArray
 
-from vtrack_ros import topics
+from vtrack_ros import cdr, topics
 from vtrack_ros.core.camera import Camera
 from vtrack_ros.core.controller import StepResult, TrackingController
 from vtrack_ros.core.delay import DelayEstimator
@@ -516,13 +516,13 @@ class ControllerNode(Node):
         now: float,
     ) -> None:
         effort = tau[self._out].tolist()
-        command = JointState(name=list(self._joints), effort=effort)
-        command.header.stamp = stamp
-        self._pub_effort.publish(command)
+        self._pub_effort.publish(
+            cdr.joint_state((stamp.sec, stamp.nanosec), self._joints, effort=effort)
+        )
         if self._delay is not None:
             self._delay.sent(t, np.array(effort))
         if self._pub_array is not None:
-            self._pub_array.publish(Float64MultiArray(data=effort))
+            self._pub_array.publish(cdr.float64_array(effort))
         period = np.nan if self._last_t is None else t - self._last_t
         self._last_t = t
         self.counts["steps" if result is not None else "hold_steps"] += 1

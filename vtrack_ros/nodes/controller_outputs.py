@@ -5,7 +5,9 @@ time, period, feature age), ``/vtrack/phi_hat`` and, while tracking, the image e
 ẑ, x̂ (``/vtrack/object_estimate``, base frame) and, with every ``markers_decimation``-th of
 those, the RViz markers (x̂, the true target from ``/vtrack/ground_truth/object`` when a
 simulator publishes it, the line of sight through the feature). Message building only: the
-values come from the core's :class:`~vtrack_ros.core.controller.StepResult`.
+values come from the core's :class:`~vtrack_ros.core.controller.StepResult`. All but the
+markers go out serialised by :mod:`vtrack_ros.cdr` (issue 15: a third of the cost of a
+message object each).
 """
 
 from __future__ import annotations
@@ -13,12 +15,12 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from geometry_msgs.msg import Point, PointStamped, Vector3, Vector3Stamped
+from geometry_msgs.msg import PointStamped, Vector3Stamped
 from rclpy.node import Node
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Float64MultiArray
 from visualization_msgs.msg import MarkerArray
 
-from vtrack_ros import topics
+from vtrack_ros import cdr, topics
 from vtrack_ros.core.camera import Camera
 from vtrack_ros.core.controller import StepResult
 from vtrack_ros.core.robot import RobotModel
@@ -67,20 +69,16 @@ class StateOutputs:
         the tracking step (None in hold: timing and φ̂ only); ``view``: (robot, camera, q (n,),
         y_d (2,)) for the markers, None without a joint state.
         """
-        vec = self._vec
-        vec[topics.TIMING].publish(_vector(stamp, *timing))
-        phi = Float64MultiArray(data=phi_hat.tolist())
-        phi.layout.dim = [MultiArrayDimension(label="phi_hat", size=len(phi.data), stride=1)]
-        self._phi.publish(phi)
+        vec, at = self._vec, (stamp.sec, stamp.nanosec)
+        vec[topics.TIMING].publish(cdr.stamped_xyz(at, "", timing))
+        self._phi.publish(cdr.float64_array(phi_hat.tolist(), "phi_hat"))
         if result is None:
             return
-        vec[topics.IMAGE_ERROR].publish(_vector(stamp, *result.dy))
-        vec[topics.S_Y].publish(_vector(stamp, *result.s_y))
-        vec[topics.XI].publish(_vector(stamp, *result.xi))
-        vec[topics.Z_HAT].publish(_vector(stamp, result.z_hat))
-        x = PointStamped(point=Point(x=result.x_hat[0], y=result.x_hat[1], z=result.x_hat[2]))
-        x.header.stamp, x.header.frame_id = stamp, self._base_frame
-        self._object.publish(x)
+        vec[topics.IMAGE_ERROR].publish(cdr.stamped_xyz(at, "", (*result.dy, 0.0)))
+        vec[topics.S_Y].publish(cdr.stamped_xyz(at, "", (*result.s_y, 0.0)))
+        vec[topics.XI].publish(cdr.stamped_xyz(at, "", (*result.xi, 0.0)))
+        vec[topics.Z_HAT].publish(cdr.stamped_xyz(at, "", (result.z_hat, 0.0, 0.0)))
+        self._object.publish(cdr.stamped_xyz(at, self._base_frame, result.x_hat.tolist()))
         published = (self._periods - 1) // self._state_every
         if self._markers is not None and view is not None and published % self._markers_every == 0:
             self._publish_markers(stamp, result, *view)
@@ -114,9 +112,3 @@ class StateOutputs:
     def destroy(self) -> None:
         if self._side is not None:
             self._side.destroy_node()
-
-
-def _vector(stamp: Any, x: float, y: float = 0.0, z: float = 0.0) -> Vector3Stamped:
-    msg = Vector3Stamped(vector=Vector3(x=float(x), y=float(y), z=float(z)))
-    msg.header.stamp = stamp
-    return msg

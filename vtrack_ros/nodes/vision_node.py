@@ -6,7 +6,7 @@ Subscribes ``/camera/image_raw`` and ``/camera/camera_info``; publishes ``/vtrac
 subscribed, ``/vtrack/debug_image``. The detection itself is :mod:`vtrack_ros.vision`.
 
 Cheap per frame (issue 15): both subscriptions take the serialised bytes (``raw=True``); the
-image is a numpy view of them (:mod:`vtrack_ros.vision.cdr`, no deserialisation, no copy).
+image is a numpy view of them (:mod:`vtrack_ros.cdr`, no deserialisation, no copy).
 camera_info (depth 1) is never run by the executor: the node takes the latest one itself at
 each image (:func:`~vtrack_ros.nodes.runtime.polled`), so it costs no wake-up of its own; it is
 deserialised only when its bytes change and undistortion needs it.
@@ -23,14 +23,15 @@ import cv2
 import numpy as np
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import Point, PointStamped
+from geometry_msgs.msg import PointStamped
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 
-from vtrack_ros import topics
+from vtrack_ros import cdr, topics
+from vtrack_ros.cdr import RawImage, camera_info_size, parse_image
 from vtrack_ros.nodes.params import EXECUTOR, Param, ParameterError, declare, watch
 from vtrack_ros.nodes.runtime import (
     ERROR,
@@ -42,7 +43,6 @@ from vtrack_ros.nodes.runtime import (
     side_node,
     take_newest,
 )
-from vtrack_ros.vision.cdr import RawImage, camera_info_size, parse_image
 from vtrack_ros.vision.detector import METHODS, Detection, Detector, DetectorConfig, Window
 from vtrack_ros.vision.image import ImageError, from_buffer, to_bgr
 from vtrack_ros.vision.markers import dictionary_names
@@ -219,18 +219,17 @@ class VisionNode(Node):
             )
         self._frames += 1
         self._total["frames"] += 1
-        header = None
         if found is not None:
             u, v = self._rectified(found.u, found.v)
-            header = _header(img)
-            self._feature_pub.publish(PointStamped(header=header, point=Point(x=u, y=v)))
+            self._feature_pub.publish(
+                cdr.stamped_xyz((img.sec, img.nanosec), img.frame_id, (u, v, 0.0))
+            )
             self._hits += 1
             self._total["found"] += 1
         self._latencies.append(time.perf_counter() - start)
         self._event(found, img)
         if self._values["publish_debug_image"] and self._debug_pub.get_subscription_count():
-            header = header or _header(img)
-            self._debug_pub.publish(self._drawn(pixels, img.encoding, header, found, window))
+            self._debug_pub.publish(self._drawn(pixels, img.encoding, _header(img), found, window))
 
     def _rectified(self, u: float, v: float) -> tuple[float, float]:
         if not self._values["undistort"]:
