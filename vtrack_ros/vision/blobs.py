@@ -82,32 +82,40 @@ def refine(score: np.ndarray, blob: np.ndarray) -> tuple[float, float, float]:
     core = cv2.erode(blob, _K3, borderType=cv2.BORDER_REPLICATE)
     grown = cv2.dilate(blob, _K3)
     ring = cv2.dilate(grown, _K3) & ~grown
-    band = (grown > 0) & (core == 0)
+    # the band's pixels as flat indices, taken from each array (a few hundred of ~10^4:
+    # cheaper than a boolean index of the whole ROI each time, the same values in the same
+    # order; issue 15)
+    band = np.flatnonzero((grown > 0) & (core == 0))
     weights = (core > 0).astype(np.float32)
-    if not band.any():  # the blob fills the whole ROI: no edge to weigh
+    if not len(band):  # the blob fills the whole ROI: no edge to weigh
         return _binary_centroid(blob)
-    lo = _median(score[ring > 0]) if ring.any() else float(score[band].min())
+    flat_score, flat_weights = score.reshape(-1), weights.reshape(-1)
+    band_score = flat_score.take(band)
+    lo = _median(score[ring > 0]) if ring.any() else float(band_score.min())
     if weights.any():
         # local inside level: the mean of the nearest core pixels (within 3x3, else 5x5)
-        hi = np.full(int(band.sum()), cv2.mean(score, core)[0], np.float32)
+        hi = np.full(len(band), cv2.mean(score, core)[0], np.float32)
+        inside = score * weights
         for k in (5, 3):
-            num = cv2.boxFilter(score * weights, -1, (k, k), normalize=False)[band]
-            den = cv2.boxFilter(weights, -1, (k, k), normalize=False)[band]
+            num = cv2.boxFilter(inside, -1, (k, k), normalize=False).reshape(-1).take(band)
+            den = cv2.boxFilter(weights, -1, (k, k), normalize=False).reshape(-1).take(band)
             hi = np.where(den > 0, num / np.maximum(den, 1e-6), hi)
     else:
         hi = float(score[blob > 0].max())
-    weights[band] = np.clip((score[band] - lo) / np.maximum(hi - lo, 1e-6), 0.0, 1.0)
+    w_band = np.clip((band_score - lo) / np.maximum(hi - lo, 1e-6), 0.0, 1.0)
+    w_band = w_band.astype(np.float32, copy=False)  # as stored in weights (hi may be float64)
+    flat_weights[band] = w_band
     m = cv2.moments(weights)  # Σ w, Σ w x, Σ w y in double precision
     area = m["m00"]
     if area < 0.5:  # no contrast to weigh with (a flat image): the mask's own centroid
         return _binary_centroid(blob)
     # a partly covered pixel's mass lies on the inner side of its centre: (1 - w) / 2 px
     # along the inward normal (the weights' gradient), for a straight edge through the pixel
-    gx = cv2.Sobel(weights, cv2.CV_32F, 1, 0)[band]
-    gy = cv2.Sobel(weights, cv2.CV_32F, 0, 1)[band]
-    shift = 0.5 * (1.0 - weights[band]) / np.maximum(np.hypot(gx, gy), 1e-6)
-    mx = m["m10"] + float(weights[band] @ (shift * gx))
-    my = m["m01"] + float(weights[band] @ (shift * gy))
+    gx = cv2.Sobel(weights, cv2.CV_32F, 1, 0).reshape(-1).take(band)
+    gy = cv2.Sobel(weights, cv2.CV_32F, 0, 1).reshape(-1).take(band)
+    shift = 0.5 * (1.0 - w_band) / np.maximum(np.hypot(gx, gy), 1e-6)
+    mx = m["m10"] + float(w_band @ (shift * gx))
+    my = m["m01"] + float(w_band @ (shift * gy))
     return mx / area, my / area, area
 
 

@@ -91,11 +91,15 @@ def bayer(rgb: np.ndarray, encoding: str = "bayer_rggb8") -> np.ndarray:
 
 
 def to_rgb(pixels: np.ndarray, encoding: str) -> np.ndarray:
-    """(H, W, 3) uint8 RGB of a colour image; raises :class:`ImageError` for mono."""
+    """(H, W, 3) uint8 RGB of a colour image; raises :class:`ImageError` for mono.
+
+    rgb8: ``pixels`` themselves (a view: a crop's rows strided, read-only when they are the
+    received bytes; OpenCV reads it as it is, a copy cost 17 µs of a 293 x 293 window's
+    detection, issue 15)."""
     if encoding not in COLOUR:
         raise ImageError(f"the colour method needs a colour image, got {encoding}")
     if encoding == "rgb8":
-        return np.ascontiguousarray(pixels)
+        return pixels
     return cv2.cvtColor(np.ascontiguousarray(pixels), _TO_RGB[encoding])
 
 
