@@ -161,6 +161,7 @@ class DiscRenderer:
         self.background = np.ascontiguousarray(background, dtype=np.uint8)
         self.radius = radius
         self.rgb = np.asarray(rgb, dtype=np.float32)
+        self._rgb = (*(float(c) for c in self.rgb), 0.0)  # as an OpenCV scalar
         self._Kinv = np.linalg.inv(camera.K)
 
     def render(self, views: Sequence[View]) -> np.ndarray:
@@ -178,9 +179,14 @@ class DiscRenderer:
         alpha = np.zeros((r1 - r0, c1 - c0), dtype=np.float32)
         for (a0, a1, b0, b1), a in parts:
             alpha[a0 - r0 : a1 - r0, b0 - c0 : b1 - c0] += a
-        alpha = (alpha / len(views))[:, :, None]
+        if len(views) > 1:
+            alpha /= len(views)
+        # roi + α (rgb − roi) rounded, as roi − α (roi − rgb) in OpenCV: the same float32
+        # operations and rounding as numpy's expression, bit for bit, in a third of its time
+        # (issue 15)
         roi = image[r0:r1, c0:c1].astype(np.float32)
-        image[r0:r1, c0:c1] = np.rint(roi + alpha * (self.rgb - roi)).astype(np.uint8)
+        weighted = cv2.multiply(cv2.merge([alpha, alpha, alpha]), cv2.subtract(roi, self._rgb))
+        image[r0:r1, c0:c1] = cv2.convertScaleAbs(cv2.subtract(roi, weighted))
         return image
 
 
