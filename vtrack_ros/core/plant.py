@@ -92,25 +92,31 @@ class Plant:
 
     def _smooth_steps(self, tau: np.ndarray, steps: int) -> None:
         """``steps`` midpoint steps (:meth:`_midpoint`) of :meth:`RobotModel.forward_dynamics`
-        without dry friction, written out into preallocated buffers: the plant is a third of
-        `vtrack simulate`'s CPU and numpy's per-call cost on 3-vectors is most of it (264 ->
-        208 us per control period on the AMD EPYC, issue 15). Bit for bit the same results
-        (test_plant)."""
+        without dry friction, written out into preallocated buffers: the plant is a sixth of
+        `vtrack simulate`'s CPU and numpy's per-call cost on 3-vectors is most of it (issue 15).
+        Each buffer holds (q, q̇, q̈), so the state (q, q̇) and its rate (q̇, q̈) are views of
+        one array and each update is two calls on 2n entries, not four on n. Bit for bit the
+        same results (test_plant)."""
         model, data, b, aba = self.robot.model, self.robot.data, self.robot.friction, pin.aba
         h = self.dt
         hh = 0.5 * h
         mul, add, sub = np.multiply, np.add, np.subtract
-        q, v = self.q.copy(), self.qd.copy()
-        f, v_mid, q_mid = np.empty_like(v), np.empty_like(v), np.empty_like(v)
+        n = len(self.q)
+        now, mid = np.empty(3 * n), np.empty(3 * n)  # (q, q̇, q̈) at the step and its midpoint
+        now[:n], now[n : 2 * n] = self.q, self.qd
+        x, q, v, dx, a = now[: 2 * n], now[:n], now[n : 2 * n], now[n:], now[2 * n :]
+        x_mid, q_mid, v_mid, dx_mid, a_mid = (
+            mid[: 2 * n], mid[:n], mid[n : 2 * n], mid[n:], mid[2 * n :],
+        )  # fmt: skip
+        f, step = np.empty(n), np.empty(2 * n)
         for _ in range(steps):
             sub(tau, mul(b, v, f), f)  # τ − b q̇
-            add(v, mul(aba(model, data, q, v, f), hh, v_mid), v_mid)
-            add(q, mul(v, hh, q_mid), q_mid)
+            a[:] = aba(model, data, q, v, f)
+            add(x, mul(dx, hh, x_mid), x_mid)  # (q, q̇) + h/2 (q̇, q̈)
             sub(tau, mul(b, v_mid, f), f)
-            a = aba(model, data, q_mid, v_mid, f)
-            add(q, mul(v_mid, h, f), q)
-            add(v, mul(a, h, a), v)
-        self.q, self.qd = q, v
+            a_mid[:] = aba(model, data, q_mid, v_mid, f)
+            add(x, mul(dx_mid, h, step), x)  # (q, q̇) + h (q̇, q̈) at the midpoint
+        self.q, self.qd = q.copy(), v.copy()
 
     def _midpoint(self, f) -> None:
         """One step of (q, q̇)˙ = (q̇, f(q, q̇)): the rates at the half step, from Euler."""
