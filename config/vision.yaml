@@ -20,7 +20,7 @@ vision:
     aruco_id: -1
     # search window around the constant-velocity prediction, full image as fall-back
     use_window: true
-    window_scale: 3.0       # half size in target radii
+    window_scale: 1.5       # half size in target radii, plus the predicted displacement
     min_window: 24.0        # least half size [px]
     max_misses: 5           # frames without the target before the prediction is dropped
     # map the feature through camera_info's distortion (K, D -> P); off for the simulation

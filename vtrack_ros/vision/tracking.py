@@ -16,9 +16,12 @@ class Predictor:
     ``max(min_window, window_scale * radius)`` plus the predicted displacement (the error of a
     wrong velocity is of that order). After ``max_misses`` frames in a row without the target,
     or a time that does not increase, the history is forgotten and the full image is searched.
+    ``window_scale`` 1.5: the blob and half its radius again around the prediction (3 until
+    issue 15: the window's pixels were most of the detector's time, 0.98 -> 0.68 ms a frame
+    for a 97 px target; a blob the window cuts is searched in the full image).
     """
 
-    window_scale: float = 3.0
+    window_scale: float = 1.5
     min_window: float = 24.0
     max_misses: int = 5
     _history: list[tuple[float, Detection]] = field(default_factory=list, init=False, repr=False)
