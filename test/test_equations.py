@@ -372,6 +372,6 @@ def test_observer_error_decays_at_the_rate_K4(camera, target, dt, rate_tol, fit_
 def test_observer_check_sees_a_law_without_B_dot(monkeypatch) -> None:
     """The moving-camera case above with Ḃ taken as 0 in the controller (a wrong (30)): the
     rate is off by several times that case's tolerance (so the check can fail)."""
-    monkeypatch.setattr(jac, "B_dot", lambda *args: np.zeros((2, 4)))
+    monkeypatch.setattr(jac, "B_dot_x", lambda *args: np.zeros(2))  # Ḃ [x̂; 1], as (30) uses it
     rate_error = xi_decay(joint_motion, lambda t: TARGET, DT)[1]
     assert np.abs(rate_error).max() > 5 * MOVING_RATE_TOL  # measured 7.7e-3

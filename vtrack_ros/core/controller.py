@@ -16,6 +16,7 @@ term in the null space of D̂ and is bounded near the joint limits and by the ve
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass
 
@@ -130,6 +131,7 @@ class TrackingController:
         self.phi0 = phi0.copy()
         self.limits = JointLimits.of(robot)
         self.q_posture: np.ndarray | None = None
+        self._image_kept: tuple | None = None  # (T_e, y and x̂ bytes, D̂, ẑ): _image_terms
         self.set_gains(gains)
         if q_posture is not None:
             self.set_posture(q_posture)
@@ -141,6 +143,12 @@ class TrackingController:
         g = self.gains
         self.scales = parameter_scales(self.robot.phi_names, self.phi0, g.coulomb_scale)
         self.physical = PhysicalSet.of(self.phi0, self.n, self.scales)
+        # (33)'s bounds, made once: the box |φ̂ − φ̂(0)| ≤ phi_bound · scale (±inf with 0),
+        # then armature, viscous and Coulomb friction ≥ 0 (the bodies' floor −inf)
+        r = g.phi_bound * self.scales if g.phi_bound > 0 else np.full_like(self.scales, np.inf)
+        floor = np.zeros_like(self.scales)
+        floor[: 10 * self.n] = -np.inf
+        self.phi_bounds = (self.phi0 - r, self.phi0 + r, floor)
         self.lam = g.vec("lam", 2)
         self.K3, self.K4 = g.vec("K3", self.n), g.vec("K4", 2)
         self.K1: np.ndarray | None = None  # (n, n) once the posture is known
@@ -203,6 +211,25 @@ class TrackingController:
         self.sent: deque[np.ndarray] = deque(maxlen=32)  # recent commands, newest last
 
     # --- the paper's quantities -------------------------------------------------------------
+    def _image_terms(
+        self, T_e: np.ndarray, J: np.ndarray, y: np.ndarray
+    ) -> tuple[np.ndarray, float]:
+        """(D̂ (2, n) read-only, ẑ) at the pose T_e, J, the feature y and the current x̂ (4), (2).
+
+        Kept for a read-only T_e (:meth:`RobotModel.kinematics` hands out the same pose for an
+        equal q) and equal y and x̂: a simulated control period asks for them at one sample
+        twice, for the rates' image Jacobian and for the law (issue 15)."""
+        key = y.tobytes() + self.x_hat.tobytes()
+        kept = self._image_kept
+        if kept is not None and kept[0] is T_e and kept[1] == key:
+            return kept[2], kept[3]
+        D = jac.D_matrix(self.camera, T_e, J, y, self.x_hat)
+        z = jac.depth(self.camera, T_e, self.x_hat)
+        D.flags.writeable = False
+        if not T_e.flags.writeable:
+            self._image_kept = (T_e, key, D, z)
+        return D, z
+
     def nominal_velocity(
         self,
         q: np.ndarray,
@@ -212,21 +239,26 @@ class TrackingController:
         qd: np.ndarray,
         yd: np.ndarray,
         x_hat: np.ndarray,
-        Bd: np.ndarray | None = None,
-    ) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
-        """(q̇_r, D̂ (2, n), ẑ, δ): q̇_r = −D̂⁺ (ẑ λ Δy − Ḃ x̂) (16), D̂⁺ damped by μ.
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+        """(q̇_r, δ, D̂ (2, n), ẑ): q̇_r = −D̂⁺ (ẑ λ Δy − Ḃ x̂) (16), D̂⁺ damped by μ, Ḃ x̂
+        by Property 2 (:func:`~vtrack_ros.core.jacobians.B_dot_x`).
 
         Added to the paper: the posture term −k_null (I − D̂⁺D̂)(q − q_posture) and the
         bounds of the joint and velocity limits (:mod:`vtrack_ros.core.redundancy`);
-        δ (n,) is what the bounds changed in q̇_r (0 away from the limits).
-        ``Bd``: Ḃ (2, 4) at these (q, y, q̇, ẏ) if already computed."""
+        δ (n,) is what the bounds changed in q̇_r (0 away from the limits)."""
         D = jac.D_matrix(self.camera, T_e, J, y, x_hat)
         z = jac.depth(self.camera, T_e, x_hat)
-        if Bd is None:
-            Bd = jac.B_dot(self.camera, T_e, J, y, qd, yd)
-        rhs = z * self.lam * (y - self.y_d) - Bd @ jac.homogeneous(x_hat)
+        qd_r, delta, _ = self._nominal_velocity(q, y, D, z, jac.B_dot_x(D, z, qd, yd))
+        return qd_r, delta, D, z
+
+    def _nominal_velocity(
+        self, q: np.ndarray, y: np.ndarray, D: np.ndarray, z: float, Bd_x: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q̇_r, δ, D̂⁺ (n, 2)) of :meth:`nominal_velocity` from D̂, ẑ and Ḃ [x̂; 1] (2,)
+        at the sample (the law shares them with (30) and D̂⁺ with q̈_r)."""
+        rhs = z * self.lam * (y - self.y_d) - Bd_x
         D_pinv = jac.damped_pinv(D, self.gains.pinv_damping)
-        return *self._redundancy(q, -D_pinv @ rhs, D, D_pinv), D, z
+        return *self._redundancy(q, -D_pinv @ rhs, D, D_pinv), D_pinv
 
     def _redundancy(
         self, q: np.ndarray, qd_r: np.ndarray, D: np.ndarray, D_pinv: np.ndarray
@@ -246,16 +278,18 @@ class TrackingController:
         y: np.ndarray,
         qd: np.ndarray,
         yd: np.ndarray,
-        Bd: np.ndarray | None = None,
+        Bd_x: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """(x̂̇ (3,), ξ (2,)): x̂̇ = B₃⁺ (−Ḃ [x̂; 1] − K4 ξ), ξ = B [x̂; 1] (30)-(32)."""
+        """(x̂̇ (3,), ξ (2,)): x̂̇ = B₃⁺ (−Ḃ [x̂; 1] − K4 ξ), ξ = B [x̂; 1] (30)-(32).
+
+        ``Bd_x``: Ḃ [x̂; 1] (2,) at these (q, y, q̇, ẏ, x̂) if already computed."""
         B = jac.B_matrix(self.camera, T_e, y)
         xh = jac.homogeneous(self.x_hat)
         xi = B @ xh
-        if Bd is None:
-            Bd = jac.B_dot(self.camera, T_e, J, y, qd, yd)
+        if Bd_x is None:
+            Bd_x = jac.B_dot_x(*self._image_terms(T_e, J, y), qd, yd)
         B3 = B[:, :3]
-        return B3.T @ (jac.inverse_2x2(B3 @ B3.T) @ (-Bd @ xh - self.K4 * xi)), xi
+        return B3.T @ (jac.inverse_2x2(B3 @ B3.T) @ (-Bd_x - self.K4 * xi)), xi
 
     def nominal_acceleration(
         self,
@@ -324,10 +358,11 @@ class TrackingController:
     ) -> StepResult:
         """The paper's law for one sample: q̇_r (16), q̈_r (19)-(20), τ (23), then (30), (33)."""
         T_e, J = self.robot.kinematics(q)
-        Bd = jac.B_dot(self.camera, T_e, J, y, qd, yd)  # shared by (16) and (30)
-        qd_r, delta, D, z = self.nominal_velocity(q, T_e, J, y, qd, yd, self.x_hat, Bd)
+        D, z = self._image_terms(T_e, J, y)
+        Bd_x = jac.B_dot_x(D, z, qd, yd)  # Ḃ [x̂; 1], shared by (16) and (30)
+        qd_r, delta, D_pinv = self._nominal_velocity(q, y, D, z, Bd_x)
         if self.observes:
-            x_hat_dot, xi = self.observer_rate(T_e, J, y, qd, yd, Bd)
+            x_hat_dot, xi = self.observer_rate(T_e, J, y, qd, yd, Bd_x)
         else:
             x_hat_dot, xi = (
                 np.zeros(3),
@@ -336,24 +371,26 @@ class TrackingController:
         qdd_r = self.nominal_acceleration(q, y, qd, yd, x_hat_dot, qd_r)
         w = self.gains.accel_weight
         if w > 0 and qdd is not None and ydd is not None:
-            qdd_r = qdd_r + w * jac.damped_pinv(D, self.gains.pinv_damping) @ (D @ qdd - z * ydd)
+            qdd_r = qdd_r + w * D_pinv @ (D @ qdd - z * ydd)
         dy = y - self.y_d
         s_y = yd + self.lam * dy
         s_q = qd - qd_r
         F = self.robot.regressor(q, qd, qd_r, qdd_r)
-        eps = self.gains.boundary
-        sgn = np.minimum(np.maximum(s_q / eps, -1.0), 1.0) if eps > 0 else np.sign(s_q)
         # the image term sees the bounded reference too: ẑ s_y − D̂ δ = D̂ s_q by (36), so a
         # joint held at its limit is not pushed through it by the image error
         s_image = z * s_y - D @ delta
-        tau = F @ self.phi_hat - self.K1 @ s_q - D.T @ (self.K2 @ s_image) - self.K3 * sgn
+        tau = F @ self.phi_hat - self.K1 @ s_q - D.T @ (self.K2 @ s_image)
+        if np.count_nonzero(self.K3):  # the robust term (none with K3 = 0, the default)
+            eps = self.gains.boundary
+            sgn = np.minimum(np.maximum(s_q / eps, -1.0), 1.0) if eps > 0 else np.sign(s_q)
+            tau = tau - self.K3 * sgn
         tau, saturated = self._limit(tau)
         self.last_tau = tau
         if adapt:
             elapsed = min(dt, MAX_ELAPSED)
             if not (saturated and self.gains.anti_windup):
                 self._adapt(F, s_q, elapsed)
-            self._integrate_observer(elapsed, x_hat_dot, (T_e, J, y, qd, yd, Bd))
+            self._integrate_observer(elapsed, x_hat_dot, (T_e, J, y, qd, yd))
         return StepResult(
             tau, dy, s_y, s_q, qd_r, z, self.x_hat.copy(), xi, self.phi_hat.copy(), saturated,
             self.limits.near(q, 2 * self.gains.limit_margin),
@@ -361,9 +398,9 @@ class TrackingController:
 
     def _integrate_observer(self, elapsed: float, x_hat_dot: np.ndarray, sample: tuple) -> None:
         """x̂ over ``elapsed`` s in Euler sub-steps ≤ MAX_SUBSTEP, (30) re-evaluated at each
-        (with the sample's B, Ḃ: ``sample`` = (T_e, J, y, q̇, ẏ, Ḃ)); once per control period
+        (at the sample: ``sample`` = (T_e, J, y, q̇, ẏ)); once per control period
         as the paper integrates when ``elapsed`` is one period."""
-        n_sub = max(1, int(np.ceil(elapsed / MAX_SUBSTEP - 1e-9)))
+        n_sub = max(1, math.ceil(elapsed / MAX_SUBSTEP - 1e-9))
         h = elapsed / n_sub
         for i in range(n_sub):
             if i > 0 and self.observes:
@@ -412,8 +449,8 @@ class TrackingController:
         T_e, J = self.robot.kinematics(np.asarray(q, dtype=float))
         if self.x_hat is None:
             self.x_hat = initial_x_hat(self.camera, T_e, y, self.gains.nominal_depth)
-        D = jac.D_matrix(self.camera, T_e, J, y, self.x_hat)
-        return D / jac.depth(self.camera, T_e, self.x_hat)
+        D, z = self._image_terms(T_e, J, np.asarray(y, dtype=float))
+        return D / z
 
     def hold(self, q: np.ndarray, qd: np.ndarray, damping: float) -> np.ndarray:
         """Safe-hold torque (n,): gravity compensation minus damping·q̇, the gravity of the
@@ -433,19 +470,19 @@ class TrackingController:
         φ̂ farther from it in that metric, and V (41) does not grow by them: the paper's
         Lyapunov argument holds (test_equations)."""
         phi = self.phi_hat - dt * self.Gamma * (F.T @ s_q)
-        if self.gains.phi_bound > 0:
-            r = self.gains.phi_bound * self.scales
-            phi = np.minimum(np.maximum(phi, self.phi0 - r), self.phi0 + r)  # np.clip, cheaper
-        phi[10 * self.n :] = np.maximum(phi[10 * self.n :], 0.0)  # per joint: never negative
+        lower, upper, floor = self.phi_bounds  # np.clip's result, cheaper; then the floor
+        phi = np.maximum(np.minimum(np.maximum(phi, lower), upper), floor)
         if self.gains.physical_projection:
             phi = self.physical.project(phi)
         self.phi_hat = phi
 
     def _limit(self, tau: np.ndarray) -> tuple[np.ndarray, bool]:
-        if not np.isfinite(tau).all():
+        """(τ clipped to the torque limit, whether it was clipped); raises FloatingPointError
+        for a non-finite τ. (np.count_nonzero on the masks: a fraction of np.all's cost.)"""
+        if np.count_nonzero(np.isfinite(tau)) < len(tau):
             raise FloatingPointError("controller produced a non-finite torque")
         lim = self.options.torque_limit
         if lim is None:
             return tau, False
         clipped = np.minimum(np.maximum(tau, -lim), lim)
-        return clipped, bool(np.any(clipped != tau))
+        return clipped, np.count_nonzero(clipped != tau) > 0

@@ -102,7 +102,8 @@ def B_dot(
 
     Ḃ = −ẏ m3ᵀ T_e⁻¹ + (P − y m3ᵀ) d(T_e⁻¹)/dt, with
     d(T_e⁻¹)/dt = [−[ω]× Rᵀ, [ω]× Rᵀ p_e − v; 0 0] = −[ω]× T_e⁻¹[:3] − [0, v] and
-    (v, ω) = J q̇ (local frame).
+    (v, ω) = J q̇ (local frame). The matrix itself: the controller applies Ḃ to x̂ only
+    (:func:`B_dot_x`); the tests check Property 2 and the derivative against this.
     """
     Ti = inverse_pose(T_e)
     twist = J @ qd
@@ -114,11 +115,21 @@ def B_dot(
     )
 
 
-def inverse_2x2(A: np.ndarray) -> np.ndarray:
-    """A⁻¹ (2, 2) by the adjugate over the determinant: numpy's general routines cost 15-20 µs
-    at this size (AMD EPYC, issue 15), this 3 µs. Raises LinAlgError, as numpy does, for a
-    singular A (test_core_identities compares with numpy)."""
+def B_dot_x(D: np.ndarray, z: float, qd: np.ndarray, yd: np.ndarray) -> np.ndarray:
+    """Ḃ [x; 1] (2,) for the point x of D = D(q, y, x) (2, n) and z = z(q, x): D q̇ − z ẏ by
+    Property 2 (z ẏ − D q̇ = −Ḃ ρ for any ρ; test_property_2_holds_for_any_rho). The
+    controller needs Ḃ only applied to x̂, and D̂, ẑ at hand make it two operations instead
+    of :func:`B_dot`'s matrix (15 µs on the AMD EPYC, issue 15)."""
+    return D @ qd - z * yd
+
+
+def inverse_2x2(A: np.ndarray, shift: float = 0.0) -> np.ndarray:
+    """(A + shift I)⁻¹ (2, 2) by the adjugate over the determinant: numpy's general routines
+    cost 15-20 µs at this size (AMD EPYC, issue 15), this 3 µs. Raises LinAlgError, as numpy
+    does, for a singular matrix (test_core_identities compares with numpy)."""
     (a, b), (c, d) = A.tolist()
+    if shift:
+        a, d = a + shift, d + shift
     det = a * d - b * c
     if det == 0.0 or det != det:
         raise np.linalg.LinAlgError("Singular matrix")
@@ -128,10 +139,12 @@ def inverse_2x2(A: np.ndarray) -> np.ndarray:
 def damped_pinv(A: np.ndarray, damping: float) -> np.ndarray:
     """Aᵀ (A Aᵀ + μ² I)⁻¹ (A is k × m with k ≤ m): the right pseudo-inverse, damped by μ.
 
-    For k = 2 (the image task, three times a control step) the inverse is
-    :func:`inverse_2x2`, a fraction of numpy's general inverse's cost at this size.
+    For k = 2 (the image task, twice a control step) the inverse is :func:`inverse_2x2`
+    with the shift μ², a fraction of numpy's general inverse's cost at this size.
     """
     AAt = A @ A.T
     k = AAt.shape[0]
+    if k == 2:
+        return A.T @ inverse_2x2(AAt, damping**2)
     AAt.flat[:: k + 1] += damping**2  # + μ² I
-    return A.T @ (inverse_2x2(AAt) if k == 2 else np.linalg.inv(AAt))
+    return A.T @ np.linalg.inv(AAt)
