@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
@@ -220,7 +221,7 @@ def run(settings: SimSettings, gains: Gains, camera: Camera | None = None) -> Si
         if z_true <= 0 or not np.isfinite(y_true).all():
             diverged = True
             break
-        y_meas = y_true + (rng.normal(0.0, s.noise_px, 2) if s.noise_px > 0 else 0.0)
+        y_meas = y_true + rng.normal(0.0, s.noise_px, 2) if s.noise_px > 0 else y_true
         if s.quantization_px > 0:
             y_meas = np.round(y_meas / s.quantization_px) * s.quantization_px
         pending.append((t, y_meas))
@@ -249,7 +250,7 @@ def run(settings: SimSettings, gains: Gains, camera: Camera | None = None) -> Si
             ):  # fmt: skip
                 log[key].append(value)
             e = result.x_hat - target.position(t + dt)
-            x_hat_err.append(float(np.sqrt(e @ e)))  # |e|, as np.linalg.norm computes it
+            x_hat_err.append(math.sqrt(e @ e))  # |e|, as np.linalg.norm computes it
             if dy @ dy > DIVERGED_PX**2:
                 diverged = True
                 break

@@ -11,6 +11,7 @@ acceleration but amplifies noise more (about 3× for 5+ samples).
 from __future__ import annotations
 
 import bisect
+import math
 from collections import deque
 from collections.abc import Callable
 from operator import itemgetter
@@ -83,7 +84,11 @@ class RateEstimator:
         # numpy's SVD least squares (3× the cost here) to 1.3e-11 relative
         scale = max(abs(float(tau[0])), abs(float(tau[-1])))
         s = tau / scale
-        A = np.stack((np.ones_like(s), s, s * s)[: deg + 1], axis=1)  # columns 1, s, s²
+        A = np.empty((len(s), deg + 1))  # columns 1, s, s² (filled: np.stack costs 6 µs)
+        A[:, 0] = 1.0
+        A[:, 1] = s
+        if deg == 2:
+            np.multiply(s, s, out=A[:, 2])
         c = _inverse_gram(A.T @ A) @ (A.T @ ys)  # (deg+1, k), of the scaled time
         ydd = 2.0 / scale**2 * c[2] if deg == 2 else np.zeros_like(c[0])
         return c[0], c[1] / scale, ydd
@@ -133,13 +138,14 @@ class EgoMotionRateEstimator:
         return self.y_latest
 
     def _integral(self, t: float) -> np.ndarray:
-        """E(t), interpolated in the ego-motion history (held flat before it starts)."""
-        i = bisect.bisect_left(self.ego, t, key=itemgetter(0))
+        """E(t), interpolated in the ego-motion history (held flat before it starts); at a
+        time of the history its value there, exactly."""
+        i = bisect.bisect_right(self.ego, t, key=itemgetter(0))
         if i == 0:
             return self.ego[0][2].copy()
         t0, v0, e0 = self.ego[i - 1]
         if i == len(self.ego):
-            return e0 + v0 * (t - t0)
+            return e0 + v0 * (t - t0) if t > t0 else e0
         t1, v1, _ = self.ego[i]
         a = (t - t0) / (t1 - t0)
         v = v0 + a * (v1 - v0)
@@ -170,7 +176,7 @@ class EgoMotionRateEstimator:
         t_s, y_s = self.y_latest
         r_t, w, w_dot = self.object_rates.estimate(t)  # the object's part, at t
         r_s = self.object_rates.estimate(t_s)[0] if t != t_s else r_t
-        y = y_s + e_t - integral(t_s) + (r_t - r_s)
+        y = y_s.copy() if t == t_s else y_s + ((e_t - integral(t_s)) + (r_t - r_s))
         return y, v + w, w_dot
 
 
@@ -233,12 +239,12 @@ class FeatureRates:
             raise ValueError("no feature sample yet")
         if isinstance(self.features, EgoMotionRateEstimator):
             y, yd, ydd = self.features.estimate(t, image_jacobian(latest[1]) @ qd)
-            qdd = np.zeros_like(qd)
+            qdd = np.zeros(len(qd))  # np.zeros_like costs 2 µs
         else:
             self.joints.add(t, qd)
             y, yd, ydd = self.features.estimate(t)
             qdd = self.joints.estimate(t)[1]
-        norm = float(np.sqrt(ydd @ ydd))  # np.linalg.norm's formula, without its overhead
+        norm = math.sqrt(ydd @ ydd)  # np.linalg.norm's formula, without its overhead
         if self.max_accel > 0 and norm > self.max_accel:
             ydd = ydd * (self.max_accel / norm)
         return y, yd, ydd, qdd

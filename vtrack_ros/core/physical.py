@@ -90,8 +90,8 @@ class PhysicalSet:
     interior: np.ndarray
     interior_least: np.ndarray  # (n,) J̃'s least eigenvalue there (≥ 0.01)
     weights: np.ndarray
-    # body: its last kept cuts; "reference": (bodies (n, 10), J̃'s least eigenvalues (n,)) where
-    # they were last computed (outside)
+    # body: its last kept cuts; "reference": (bodies (10 n,), the squared Weyl margins (n,)) where
+    # J̃'s least eigenvalues were last computed (outside)
     hints: dict = field(default_factory=dict, compare=False)
 
     @classmethod
@@ -125,25 +125,33 @@ class PhysicalSet:
 
         J̃'s least eigenvalues come from one batched call, except where Weyl's inequality
         λ_min(J̃ + ΔJ̃) ≥ λ_min(J̃) − ‖ΔJ̃‖_F from the last point where they were computed
-        (``hints["reference"]``) already shows every body inside (φ̂ moves little in a step)."""
-        bodies = phi[: 10 * self.n].reshape(self.n, 10)
+        (``hints["reference"]``) already shows every body inside (φ̂ moves little in a step):
+        ‖ΔJ̃_i‖_F² ≤ (λ_min,i + TOL)², the squares of every body at once from one quadratic
+        form (numpy's per-call cost, issue 15)."""
+        m = 10 * self.n
+        bodies = phi[:m].reshape(self.n, 10)
         if "gram" not in self.hints:  # fixed by the scaling: made once, kept in hints
             scale2 = self.scaling[:, :, None] * self.scaling[:, None, :]  # J̃ = A J A entrywise
-            # ‖ΔJ̃_i‖_F² = Δφ_i G_i Δφ_iᵀ, G_i = M_i M_iᵀ (10, 10), M_i = E ⊙ A_i A_iᵀ: a
-            # batched quadratic form (numpy's per-call cost, issue 15)
+            # ‖ΔJ̃_i‖_F² = Δφ_i G_i Δφ_iᵀ, G_i = M_i M_iᵀ (10, 10), M_i = E ⊙ A_i A_iᵀ: the
+            # blocks of one (10 n, 10 n) matrix
             M = _E_FLAT[None] * scale2.reshape(self.n, 1, 16)
-            self.hints["scale2"], self.hints["gram"] = scale2, M @ M.transpose(0, 2, 1)
-        scale2 = self.hints["scale2"]
+            gram = np.zeros((m, m))
+            for i, G_i in enumerate(M @ M.transpose(0, 2, 1)):
+                gram[10 * i : 10 * i + 10, 10 * i : 10 * i + 10] = G_i
+            sums = np.kron(np.eye(self.n), np.ones(10))  # (n, 10 n): the sum over each body
+            self.hints.update(scale2=scale2, gram=gram, sums=sums)
         light = bodies[:, 0] < self.min_mass
         reference = self.hints.get("reference")
-        if reference is not None and not light.any():
-            d = bodies - reference[0]
-            norm2 = (d[:, None, :] @ self.hints["gram"])[:, 0, :] * d
-            if (reference[1] - np.sqrt(norm2.sum(axis=1)) >= -TOL).all():
+        if reference is not None and not np.count_nonzero(light):
+            d = phi[:m] - reference[0]
+            norm2 = self.hints["sums"] @ ((self.hints["gram"] @ d) * d)  # ‖ΔJ̃_i‖_F² (n,)
+            if np.count_nonzero(norm2 <= reference[1]) == self.n:  # (np.all costs more)
                 return np.zeros(0, dtype=int)
-        least = np.linalg.eigvalsh((bodies @ _E_FLAT).reshape(self.n, 4, 4) * scale2)[:, 0]
+        scaled = (bodies @ _E_FLAT).reshape(self.n, 4, 4) * self.hints["scale2"]
+        least = np.linalg.eigvalsh(scaled)[:, 0]
         least = np.where(np.isfinite(self.min_mass), least, np.inf)  # bodies left alone
-        self.hints["reference"] = (bodies.copy(), least)
+        margin = least + TOL  # ‖ΔJ̃_i‖_F may grow to this; none where the body is outside
+        self.hints["reference"] = (phi[:m].copy(), np.where(margin >= 0, margin**2, -1.0))
         bad = light | (least < -TOL)
         return np.flatnonzero(bad & np.isfinite(self.min_mass))
 
@@ -154,7 +162,7 @@ class PhysicalSet:
     def project(self, phi: np.ndarray) -> np.ndarray:
         """argmin over C of ‖φ' − φ‖²_W (n_phi,) (module docstring); φ itself if in C."""
         bad = self.outside(phi)
-        negative = (phi[10 * self.n :] < 0.0).any()
+        negative = np.count_nonzero(phi[10 * self.n :] < 0.0) > 0
         if len(bad) == 0 and not negative:
             return phi
         out = phi.copy()

@@ -73,8 +73,9 @@ def limit_velocity(
     the position bound wins where the two conflict (a joint beyond limit − margin is sent
     back at a speed no larger than v_i).
     """
-    top = np.minimum(gain * (limits.upper - margin - q), limits.velocity)
-    bottom = np.maximum(-gain * (q - limits.lower - margin), -limits.velocity)
-    top = np.maximum(top, -limits.velocity)
-    bottom = np.minimum(bottom, limits.velocity)
-    return np.minimum(np.maximum(qd_r, bottom), np.maximum(top, bottom))  # np.clip, cheaper
+    v = limits.velocity
+    v_neg = -v
+    top = np.maximum(np.minimum(gain * (limits.upper - margin - q), v), v_neg)
+    bottom = np.minimum(np.maximum(-gain * (q - limits.lower - margin), v_neg), v)
+    # = min(max(q̇_r, bottom), max(top, bottom)), bottom where the two cross: one call less
+    return np.maximum(np.minimum(qd_r, top), bottom)

@@ -100,9 +100,6 @@ class RobotModel:
         self.coulomb = np.asarray(src, dtype=float).copy()
         if self.coulomb.shape != (self.n,):
             raise ModelError(f"coulomb: expected {self.n} values, got {self.coulomb.size}")
-        # (rows, columns) of the armature, viscous and Coulomb diagonals in the regressor
-        joint = np.arange(self.n)
-        self._diagonals = (np.tile(joint, 3), 10 * self.n + np.arange(3 * self.n))
 
     @classmethod
     def from_urdf(
@@ -226,7 +223,8 @@ class RobotModel:
             self._Y0(q, qd + qd_r, zero) - self._Y0(q, qd - qd_r, zero)
         )
         sign = np.minimum(np.maximum(qd_r / COULOMB_EPS, -1.0), 1.0)
-        F[self._diagonals] = np.concatenate((qdd_r, qd_r, sign))
+        flat, step = F.reshape(-1), self.n_phi + 1  # the diagonals as strided slices
+        flat[10 * n :: step], flat[11 * n :: step], flat[12 * n :: step] = qdd_r, qd_r, sign
         return F
 
     def gravity_regressor(self, q: np.ndarray) -> np.ndarray:
