@@ -25,6 +25,7 @@ from vtrack_ros.core.gains import ControllerOptions, Gains, model_gains
 from vtrack_ros.core.plant import Plant
 from vtrack_ros.core.redundancy import (
     JointLimits,
+    _damped_bounds,
     limit_velocity,
     null_space_projector,
     posture_velocity,
@@ -213,6 +214,29 @@ def test_limit_velocity_bounds_speed_toward_a_limit_and_the_velocity_limit():
     np.testing.assert_allclose(qd_r, [5.0 * (0.98 - 0.995), 5.0 * (0.05 + 0.02), 0.0])
     near = limits.near(np.array([0.985, 0.0, 1e9]), 0.02)
     np.testing.assert_array_equal(near, [True, False, False])
+
+
+def test_limit_velocity_in_the_free_zone_is_the_general_bound_bit_for_bit():
+    """limit_velocity's shortcut (all joints in JointLimits.free_zone: the bounds are ±v) gives
+    the general bounds' q̇_r bit for bit, for q across, near and beyond the ranges and q̇_r
+    beyond the velocity limits; a continuous joint is always in the zone, a joint without a
+    velocity limit never."""
+    rng = np.random.default_rng(11)
+    for velocity in ([4.0, 4.0, 3.0], [4.0, 4.0, np.inf]):
+        limits = JointLimits(np.array([-2.8, -1.6, -np.inf]), np.array([2.8, 1.6, np.inf]),
+                             np.array(velocity))  # fmt: skip
+        shortcuts = 0
+        for _ in range(3000):
+            q = rng.uniform(-3.0, 3.0, 3) * rng.choice([0.3, 1.0])
+            qd_r = rng.normal(0.0, 4.0, 3)
+            low, high, _ = limits.free_zone(5.0, 0.02)
+            shortcuts += bool(np.all((q >= low) & (q <= high)))
+            np.testing.assert_array_equal(
+                limit_velocity(qd_r, q, limits, 5.0, 0.02),
+                _damped_bounds(qd_r, q, limits, 5.0, 0.02),
+            )
+        # measured 1586 of the 3000 in the zone with a velocity limit on every joint
+        assert shortcuts > 1000 if np.isfinite(velocity).all() else shortcuts == 0
 
 
 def test_urdf_limits_are_read_and_continuous_joints_are_free():

@@ -218,7 +218,7 @@ def run(settings: SimSettings, gains: Gains, camera: Camera | None = None) -> Si
         t = k * dt
         x = target.position(t)
         y_true, z_true = _measure(camera, plant_model, plant.q, x)
-        if z_true <= 0 or not np.isfinite(y_true).all():
+        if z_true <= 0 or np.count_nonzero(np.isfinite(y_true)) < 2:
             diverged = True
             break
         y_meas = y_true + rng.normal(0.0, s.noise_px, 2) if s.noise_px > 0 else y_true

@@ -248,15 +248,16 @@ class TrackingController:
         δ (n,) is what the bounds changed in q̇_r (0 away from the limits)."""
         D = jac.D_matrix(self.camera, T_e, J, y, x_hat)
         z = jac.depth(self.camera, T_e, x_hat)
-        qd_r, delta, _ = self._nominal_velocity(q, y, D, z, jac.B_dot_x(D, z, qd, yd))
+        Bd_x = jac.B_dot_x(D, z, qd, yd)
+        qd_r, delta, _ = self._nominal_velocity(q, y - self.y_d, D, z, Bd_x)
         return qd_r, delta, D, z
 
     def _nominal_velocity(
-        self, q: np.ndarray, y: np.ndarray, D: np.ndarray, z: float, Bd_x: np.ndarray
+        self, q: np.ndarray, dy: np.ndarray, D: np.ndarray, z: float, Bd_x: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(q̇_r, δ, D̂⁺ (n, 2)) of :meth:`nominal_velocity` from D̂, ẑ and Ḃ [x̂; 1] (2,)
-        at the sample (the law shares them with (30) and D̂⁺ with q̈_r)."""
-        rhs = z * self.lam * (y - self.y_d) - Bd_x
+        """(q̇_r, δ, D̂⁺ (n, 2)) of :meth:`nominal_velocity` from Δy, D̂, ẑ and Ḃ [x̂; 1] (2,)
+        at the sample (the law shares them with (30), (23) and D̂⁺ with q̈_r)."""
+        rhs = z * self.lam * dy - Bd_x
         D_pinv = jac.damped_pinv(D, self.gains.pinv_damping)
         return *self._redundancy(q, -D_pinv @ rhs, D, D_pinv), D_pinv
 
@@ -360,7 +361,8 @@ class TrackingController:
         T_e, J = self.robot.kinematics(q)
         D, z = self._image_terms(T_e, J, y)
         Bd_x = jac.B_dot_x(D, z, qd, yd)  # Ḃ [x̂; 1], shared by (16) and (30)
-        qd_r, delta, D_pinv = self._nominal_velocity(q, y, D, z, Bd_x)
+        dy = y - self.y_d
+        qd_r, delta, D_pinv = self._nominal_velocity(q, dy, D, z, Bd_x)
         if self.observes:
             x_hat_dot, xi = self.observer_rate(T_e, J, y, qd, yd, Bd_x)
         else:
@@ -372,7 +374,6 @@ class TrackingController:
         w = self.gains.accel_weight
         if w > 0 and qdd is not None and ydd is not None:
             qdd_r = qdd_r + w * D_pinv @ (D @ qdd - z * ydd)
-        dy = y - self.y_d
         s_y = yd + self.lam * dy
         s_q = qd - qd_r
         F = self.robot.regressor(q, qd, qd_r, qdd_r)

@@ -162,7 +162,7 @@ class EgoMotionRateEstimator:
             self.ego.append((t, v, np.zeros(2)))
         elif t > self.ego[-1][0]:
             t0, v0, e0 = self.ego[-1]
-            self.ego.append((t, v, e0 + 0.5 * (v0 + v) * (t - t0)))
+            self.ego.append((t, v, e0 + (v0 + v) * (0.5 * (t - t0))))  # the same, a call less
         while len(self.ego) > 2 and self.ego[1][0] < t - self.history:
             self.ego.popleft()
         e_t = self._integral(t)  # E(t); the newest sample is mostly taken at t (no latency)

@@ -15,7 +15,7 @@ bounded q̇_r through K1 s_q; the image task gives way where a joint is held at 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -29,6 +29,7 @@ class JointLimits:
     lower: np.ndarray
     upper: np.ndarray
     velocity: np.ndarray
+    kept: dict = field(default_factory=dict, compare=False, repr=False)  # bounds made once
 
     @classmethod
     def of(cls, robot: RobotModel) -> JointLimits:
@@ -46,8 +47,26 @@ class JointLimits:
         )
 
     def near(self, q: np.ndarray, margin: float) -> np.ndarray:
-        """(n,) bool: joints within ``margin`` of a limit, or beyond it."""
-        return (q <= self.lower + margin) | (q >= self.upper - margin)
+        """(n,) bool: joints within ``margin`` of a limit, or beyond it (the bounds made once
+        per margin)."""
+        if margin not in self.kept:
+            self.kept[margin] = (self.lower + margin, self.upper - margin)
+        low, high = self.kept[margin]
+        return (q <= low) | (q >= high)
+
+    def free_zone(self, gain: float, margin: float) -> tuple[np.ndarray, ...]:
+        """(low, high, −velocity) (n,) each: q ∈ [low, high] is where the velocity damper of
+        :func:`limit_velocity` allows more than the velocity limit both ways (beyond
+        margin + v/gain of both limits, 0.1 % + 1 nrad to spare for rounding), so that its
+        bounds are ±v exactly; empty (low > high or NaN) where there is none. Made once per
+        (gain, margin)."""
+        key = (gain, margin)
+        if key not in self.kept:
+            reach = 1.001 * self.velocity / gain + 1e-9 if gain > 0 else np.inf
+            with np.errstate(invalid="ignore"):  # inf − inf where nothing bounds a joint
+                low, high = self.lower + margin + reach, self.upper - margin - reach
+            self.kept[key] = (low, high, -self.velocity)
+        return self.kept[key]
 
 
 def null_space_projector(D: np.ndarray, D_pinv: np.ndarray) -> np.ndarray:
@@ -72,9 +91,23 @@ def limit_velocity(
     q̇_r,i ∈ [−gain (q_i − lower_i − margin), gain (upper_i − margin − q_i)] ∩ [−v_i, v_i];
     the position bound wins where the two conflict (a joint beyond limit − margin is sent
     back at a speed no larger than v_i).
+
+    Two ways to the same result: with every joint in :meth:`JointLimits.free_zone` the
+    bounds are ±v exactly, and the check and the clip take five numpy calls, the bounds in
+    general (:func:`_damped_bounds`) thirteen; this runs twice a control step
+    (test_core_arms pins the two bit for bit).
     """
-    v = limits.velocity
-    v_neg = -v
+    low, high, v_neg = limits.free_zone(gain, margin)
+    if np.count_nonzero((q >= low) & (q <= high)) == len(q):
+        return np.maximum(np.minimum(qd_r, limits.velocity), v_neg)
+    return _damped_bounds(qd_r, q, limits, gain, margin)
+
+
+def _damped_bounds(
+    qd_r: np.ndarray, q: np.ndarray, limits: JointLimits, gain: float, margin: float
+) -> np.ndarray:
+    """:func:`limit_velocity`'s bounds wherever q is."""
+    v, v_neg = limits.velocity, limits.free_zone(gain, margin)[2]
     top = np.maximum(np.minimum(gain * (limits.upper - margin - q), v), v_neg)
     bottom = np.minimum(np.maximum(-gain * (q - limits.lower - margin), v_neg), v)
     # = min(max(q̇_r, bottom), max(top, bottom)), bottom where the two cross: one call less
