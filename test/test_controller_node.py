@@ -236,7 +236,9 @@ def test_lockstep_torque_equals_the_core_with_a_gain_change_and_bad_messages(con
     assert x.header.frame_id == "base_link"
     np.testing.assert_allclose([x.point.x, x.point.y, x.point.z], result.x_hat, atol=1e-12)
     np.testing.assert_allclose(peer.arrays[-1].data, got[-1], atol=0)
-    np.testing.assert_allclose(peer.phi[-1].data, result.phi_hat, rtol=1e-9, atol=1e-15)
+    # the node's computation is the core's up to rounding (its times come from ns stamps):
+    # measured 4e-13 on the largest entries (0.03), 1.22e-15 on the smallest (1.6e-8)
+    np.testing.assert_allclose(peer.phi[-1].data, result.phi_hat, rtol=1e-9, atol=2.5e-15)
     assert "waiting -> tracking: inputs fresh" in peer.events()
     last = {kv.key: kv.value for kv in peer.statuses()[-1].values}
     assert last["state"] == "tracking" and int(last["steps"]) > 0
