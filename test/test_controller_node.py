@@ -346,6 +346,47 @@ def test_lockstep_outside_the_image_holds_and_a_core_fault_recovers(context, mon
     assert any(s.level == bytes([2]) for s in peer.statuses())  # ERROR while in fault
 
 
+@pytest.mark.timeout(60)
+def test_lockstep_update_after_the_command_failing_faults_from_the_next_period(
+    context, monkeypatch
+) -> None:
+    """x̂ and φ̂ are integrated after the command went out (issue 15): a failure there leaves
+    that period's command the law's, counts a fault, resets x̂ and holds from the next period."""
+    t0 = 2.0
+    node, peer, executor, drive = started_with_camera(
+        context, t0 - 0.01, **LOCKSTEP, fault_retry=10.0
+    )
+    core, rates = reference_core()
+    order = [ROBOT.joint_names.index(j) for j in LOCKSTEP["joints"]]
+    for k in range(6):
+        t = t0 + 0.01 * k
+        q, qd, y = motion(t)
+        if k == 5:
+
+            def broken(result):
+                raise np.linalg.LinAlgError("projection did not converge")
+
+            monkeypatch.setattr(node.controller, "finish", broken)
+        command = drive.step(t, q, qd, y)
+        rates.add_feature(t, y)
+        yy, yd, ydd, qdd = rates.at(t, qd, lambda y, q=q: core.image_jacobian(q, y))
+        tau = core.step(q, qd, yy, yd, 0.01, qdd=qdd, ydd=ydd).tau[order]
+        np.testing.assert_allclose(command.effort, tau, rtol=1e-9, atol=1e-12)
+    assert node.supervisor.state.value == "fault"
+    assert node.counts["faults"] == 1 and node.counts["steps"] == 6
+    monkeypatch.undo()
+    t += 0.01
+    q, qd, y = motion(t)
+    command = drive.step(t, q, qd, y)
+    assert node.counts["hold_steps"] == 1 and node.supervisor.state.value == "fault"
+    assert np.all(np.isfinite(command.effort))
+    assert spin_until(
+        executor,
+        lambda: any("controller update failed: projection" in e for e in peer.events()),
+        2.0,
+    ), peer.events()
+
+
 def holds(peer: Peer, executor: SingleThreadedExecutor, count: int) -> list[str]:
     """The node's first ``count`` "tracking -> hold: why" events (waits for them)."""
 

@@ -148,6 +148,36 @@ def test_no_adaptation_while_the_torque_saturates(robot):
     assert np.abs(phis[False] - robot.phi).max() > 0
 
 
+def test_a_deferred_step_sends_the_same_torque_and_finishes_to_the_same_state(robot):
+    """step(deferred=True) gives the torque before x̂ and φ̂ are integrated (a node sends it
+    first, issue 15); finish() then, or the next step or hold, integrates them: the same
+    torques and states as plain steps, bit for bit (a step left unfinished every 4th, a hold
+    after the 17th)."""
+    plain, deferred = (TrackingController(robot, Camera.paper(), Gains()) for _ in range(2))
+    t = np.arange(24) * 0.01
+    for k, tk in enumerate(t):
+        q = np.array([0.05, 0.4, -0.3]) + 0.2 * np.sin([tk, 2 * tk, 3 * tk])
+        qd = 0.2 * np.array([1, 2, 3]) * np.cos([tk, 2 * tk, 3 * tk])
+        y, yd = np.array([340.0 + 30 * np.sin(5 * tk), 210.0]), np.array([150 * np.cos(5 * tk), 0])
+        if k == 17:
+            np.testing.assert_array_equal(deferred.hold(q, qd, 0.3), plain.hold(q, qd, 0.3))
+            continue
+        phi = plain.phi_hat.copy()  # what τ uses (a pending integration is done first)
+        want = plain.step(q, qd, y, yd, 0.01)
+        got = deferred.step(q, qd, y, yd, 0.01, deferred=True)
+        np.testing.assert_array_equal(got.tau, want.tau)
+        np.testing.assert_array_equal(got.phi_hat, phi)  # not integrated yet
+        np.testing.assert_array_equal(deferred.phi_hat, phi)
+        if k % 4 == 3:
+            continue  # left to the next step (or the hold)
+        got = deferred.finish(got)
+        assert np.abs(got.phi_hat - phi).max() > 0 and np.abs(got.x_hat - want.x_hat).max() == 0
+        for name in ("dy", "s_y", "s_q", "qd_r", "z_hat", "x_hat", "xi", "phi_hat"):
+            np.testing.assert_array_equal(getattr(got, name), getattr(want, name), name)
+        assert deferred.finish(got) is got  # nothing pending: unchanged
+    np.testing.assert_array_equal(deferred.finish(got).phi_hat, plain.phi_hat)  # k = 23's
+
+
 def test_hold_gravity_is_that_of_the_projected_physical_phi(robot):
     """φ̂ with a negative mass of link 3: the hold compensates the gravity (pinocchio's RNEA)
     of the projected φ̂, whose link 3 is physical with at least 10 % of its initial mass."""

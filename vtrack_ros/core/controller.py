@@ -1,7 +1,9 @@
 """The paper's tracking controller (23), observer (30)-(32) and adaptation (33).
 
 ``TrackingController.step(q, q̇, y, ẏ, dt)`` computes the torque for the current sample and
-then integrates x̂ and φ̂ over the period (explicit Euler, once per control period): the
+then integrates x̂ and φ̂ over the period (explicit Euler, once per control period; with
+``deferred=True`` the integration waits for :meth:`TrackingController.finish`, so that a node
+sends τ first: the torque does not depend on it): the
 common part (posture, x̂(0), prediction, kinematics) in :meth:`TrackingController.step`, the
 paper's law whole in :meth:`TrackingController.law`. ``ControllerOptions.controller_type``
 selects the law: constructing a ``TrackingController`` gives the class of that name in
@@ -18,7 +20,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -209,6 +211,7 @@ class TrackingController:
             self.phi_hat = self.phi0.copy()
         self.last_tau: np.ndarray | None = None  # the command acting until the next one
         self.sent: deque[np.ndarray] = deque(maxlen=32)  # recent commands, newest last
+        self._update: tuple | None = None  # a deferred step's integration of φ̂ and x̂
 
     # --- the paper's quantities -------------------------------------------------------------
     def _image_terms(
@@ -326,13 +329,17 @@ class TrackingController:
         ydd: np.ndarray | None = None,
         adapt: bool = True,
         horizon: float | None = None,
+        deferred: bool = False,
     ) -> StepResult:
         """Torque (23) for the sample (q, q̇, y, ẏ), then integrate x̂ and φ̂ over ``dt`` [s].
 
         With a horizon h > 0 (``horizon`` [s], a measured one; None: the gain ``prediction``)
         the torque is computed for the state at t + h, when it will act (:meth:`predict`).
         ``adapt=False`` freezes the observer and the adaptation for this step (hold).
+        ``deferred``: leave the integration to :meth:`finish` (the result's x̂ and φ̂ are then
+        the ones τ used); a step left unfinished is finished before the next one (or a hold).
         """
+        self._integrate()
         q, qd, y, yd = (np.asarray(a, dtype=float) for a in (q, qd, y, yd))
         if self.q_posture is None:
             self.set_posture(q)
@@ -344,7 +351,24 @@ class TrackingController:
             q, qd, y, yd = self.predict(q, qd, y, yd, qdd, ydd, h, dt)
         result = self.law(q, qd, y, yd, dt, qdd, ydd, adapt)
         self.sent.append(result.tau)
-        return result
+        return result if deferred else self.finish(result)
+
+    def finish(self, result: StepResult) -> StepResult:
+        """The step's integration of φ̂ (33) and x̂ (30) over its dt, which τ does not depend
+        on; ``result`` (a deferred :meth:`step`'s) with the integrated x̂ and φ̂."""
+        if self._update is None:
+            return result
+        self._integrate()
+        return replace(result, x_hat=self.x_hat.copy(), phi_hat=self.phi_hat.copy())
+
+    def _integrate(self) -> None:
+        """A pending step's integration (see :meth:`law`), if there is one."""
+        if self._update is None:
+            return
+        (F, s_q, saturated, elapsed, x_hat_dot, sample), self._update = self._update, None
+        if not (saturated and self.gains.anti_windup):
+            self._adapt(F, s_q, elapsed)
+        self._integrate_observer(elapsed, x_hat_dot, sample)
 
     def law(
         self,
@@ -357,7 +381,9 @@ class TrackingController:
         ydd: np.ndarray | None,
         adapt: bool,
     ) -> StepResult:
-        """The paper's law for one sample: q̇_r (16), q̈_r (19)-(20), τ (23), then (30), (33)."""
+        """The paper's law for one sample: q̇_r (16), q̈_r (19)-(20), τ (23); the integration of
+        (30), (33) left pending (``adapt``) for :meth:`finish`; the result holds the x̂ and φ̂ τ was
+        computed with."""
         T_e, J = self.robot.kinematics(q)
         D, z = self._image_terms(T_e, J, y)
         Bd_x = jac.B_dot_x(D, z, qd, yd)  # Ḃ [x̂; 1], shared by (16) and (30)
@@ -388,10 +414,8 @@ class TrackingController:
         tau, saturated = self._limit(tau)
         self.last_tau = tau
         if adapt:
-            elapsed = min(dt, MAX_ELAPSED)
-            if not (saturated and self.gains.anti_windup):
-                self._adapt(F, s_q, elapsed)
-            self._integrate_observer(elapsed, x_hat_dot, (T_e, J, y, qd, yd))
+            sample = (T_e, J, y, qd, yd)
+            self._update = (F, s_q, saturated, min(dt, MAX_ELAPSED), x_hat_dot, sample)
         return StepResult(
             tau, dy, s_y, s_q, qd_r, z, self.x_hat.copy(), xi, self.phi_hat.copy(), saturated,
             self.limits.near(q, 2 * self.gains.limit_margin),
@@ -457,6 +481,7 @@ class TrackingController:
         """Safe-hold torque (n,): gravity compensation minus damping·q̇, the gravity of the
         current φ̂ projected onto the physical set (masses ≥ 10 % of their initial value,
         pseudo-inertias ⪰ 0: :mod:`~vtrack_ros.core.physical`)."""
+        self._integrate()
         phi = self.physical.project(self.phi_hat)
         tau = self.robot.gravity_regressor(np.asarray(q, dtype=float)) @ phi
         self.last_tau = self._limit(tau - damping * np.asarray(qd, dtype=float))[0]

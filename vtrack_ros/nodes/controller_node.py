@@ -344,7 +344,9 @@ class ControllerNode(Node):
             self._report(event=reason)
         q = self._joint[0]
         tau = self._hold(q, np.zeros_like(q))
-        self._publish(now, self.get_clock().now().to_msg(), tau, None, 0.0, now)
+        stamp = self.get_clock().now().to_msg()
+        self._send(now, stamp, tau, tracking=False)
+        self._publish(now, stamp, None, 0.0, now)
 
     def _sync_ready(self) -> bool:
         """Sync: the pending joint state has its feature and the camera model is known (the
@@ -413,7 +415,12 @@ class ControllerNode(Node):
             result = self._track(t, q, qd, now)
         tau = result.tau if result is not None else self._hold(q, qd)
         compute = time.perf_counter() - start
-        self._publish(t, stamp, tau, result, compute, now)
+        self._send(t, stamp, tau, tracking=result is not None)
+        if result is not None:  # x̂ and φ̂ integrated after τ went out: off the loop's path
+            start = time.perf_counter()
+            result = self._finish(result, now)
+            compute += time.perf_counter() - start
+        self._publish(t, stamp, result, compute, now)
 
     def _track(self, t: float, q: np.ndarray, qd: np.ndarray, now: float) -> StepResult | None:
         last = self._last_track_t
@@ -423,7 +430,7 @@ class ControllerNode(Node):
         try:
             y, yd, ydd, qdd = self.rates.at(t, qd, lambda y: controller.image_jacobian(q, y))
             h = self._horizon()
-            result = controller.step(q, qd, y, yd, dt, qdd=qdd, ydd=ydd, horizon=h)
+            result = controller.step(q, qd, y, yd, dt, qdd=qdd, ydd=ydd, horizon=h, deferred=True)
             problem = result_problem(result)
         except (FloatingPointError, ValueError, np.linalg.LinAlgError) as exc:
             problem = f"controller step failed: {exc}"
@@ -434,12 +441,29 @@ class ControllerNode(Node):
                 self._gains_logged = True
                 self.get_logger().info(f"gains at the posture: {controller.gain_summary()}")
             return result
+        self._fail(problem, now)
+        return None
+
+    def _finish(self, result: StepResult, now: float) -> StepResult | None:
+        """The step's integration of x̂ and φ̂ (the core's ``finish``); None if it failed."""
+        try:
+            result = self.controller.finish(result)
+            problem = result_problem(result)
+        except (FloatingPointError, ValueError, np.linalg.LinAlgError) as exc:
+            problem = f"controller update failed: {exc}"
+        if problem is None:
+            return result
+        self._fail(problem, now)
+        return None
+
+    def _fail(self, problem: str, now: float) -> None:
+        """A step or its update failed: φ̂ back to φ̂(0) if it is not finite, x̂ reset, FAULT."""
+        controller = self.controller
         self.counts["faults"] += 1
         if not np.all(np.isfinite(controller.phi_hat)):
             controller.phi_hat = controller.phi0.copy()
         controller.reset(np.asarray(self._p["x_hat0"], dtype=float) if self._p["x_hat0"] else None)
         self._on_transition(self.supervisor.fail(now, problem))
-        return None
 
     def _horizon(self) -> float | None:
         """``prediction_measured``: how far ahead the command acts, ``prediction`` plus the
@@ -506,15 +530,10 @@ class ControllerNode(Node):
 
     # --- outputs ----------------------------------------------------------------------------
 
-    def _publish(
-        self,
-        t: float,
-        stamp: Any,
-        tau: np.ndarray,
-        result: StepResult | None,
-        compute: float,
-        now: float,
-    ) -> None:
+    def _send(self, t: float, stamp: Any, tau: np.ndarray, tracking: bool) -> None:
+        """The command τ (n,) for sample time ``t`` [s] on the effort topics; ``tracking``:
+        the law's (else a hold's)."""
+        self.counts["steps" if tracking else "hold_steps"] += 1
         effort = tau[self._out].tolist()
         self._pub_effort.publish(
             cdr.joint_state((stamp.sec, stamp.nanosec), self._joints, effort=effort)
@@ -523,9 +542,14 @@ class ControllerNode(Node):
             self._delay.sent(t, np.array(effort))
         if self._pub_array is not None:
             self._pub_array.publish(cdr.float64_array(effort))
+
+    def _publish(
+        self, t: float, stamp: Any, result: StepResult | None, compute: float, now: float
+    ) -> None:
+        """The period's counts, and its state when due (after :meth:`_send`); ``compute``
+        [s]: the step's time, up to the command and of its update after."""
         period = np.nan if self._last_t is None else t - self._last_t
         self._last_t = t
-        self.counts["steps" if result is not None else "hold_steps"] += 1
         self.counts["overruns"] += compute > self._period
         self.counts["late_periods"] += bool(period > 1.5 * self._period)
         self._compute.append(compute)
