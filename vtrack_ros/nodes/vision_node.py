@@ -215,6 +215,13 @@ class VisionNode(Node):
             self._total["bad"] += 1
             self.get_logger().warning(f"image dropped: {exc}", throttle_duration_sec=2.0)
             return
+        if found is not None:  # first: the controller waits for it (issue 15)
+            u, v = self._rectified(found.u, found.v)
+            self._feature_pub.publish(
+                cdr.stamped_xyz((img.sec, img.nanosec), img.frame_id, (u, v, 0.0))
+            )
+            self._hits += 1
+            self._total["found"] += 1
         self._predictor.update(t, found)
         self._take_info()
         size = self._info_size
@@ -225,13 +232,6 @@ class VisionNode(Node):
             )
         self._frames += 1
         self._total["frames"] += 1
-        if found is not None:
-            u, v = self._rectified(found.u, found.v)
-            self._feature_pub.publish(
-                cdr.stamped_xyz((img.sec, img.nanosec), img.frame_id, (u, v, 0.0))
-            )
-            self._hits += 1
-            self._total["found"] += 1
         self._latencies.append(time.perf_counter() - start)
         self._event(found, img)
         if self._values["publish_debug_image"] and self._debug_pub.get_subscription_count():
@@ -240,6 +240,7 @@ class VisionNode(Node):
     def _rectified(self, u: float, v: float) -> tuple[float, float]:
         if not self._values["undistort"]:
             return u, v
+        self._take_info()
         info = self._camera_info()
         if info is None or not any(info.d):
             return u, v
