@@ -143,8 +143,16 @@ class System:
                 if code not in (None, 0) and name != "sim_bridge":
                     raise AssertionError(f"{name} exited {code}:\n{self.processes.log(proc)}")
             if time.monotonic() > end:
-                raise AssertionError(f"timed out waiting for {what}")
+                raise AssertionError(f"timed out waiting for {what}{self._report()}")
             self.executor.spin_once(timeout_sec=0.02)
+
+    def _report(self, lines: int = 15) -> str:
+        """The sim time reached and the last lines of each node's log, for a timeout."""
+        text = f" (sim time {self.sim_time:.3f} s)"
+        for name, proc in self.procs.items():
+            tail = self.processes.log(proc).splitlines()[-lines:]
+            text += f"\n--- {name} (exit {proc.poll()}), last lines:\n" + "\n".join(tail)
+        return text
 
     def spin_for(self, wall: float) -> None:
         end = time.monotonic() + wall
@@ -167,8 +175,10 @@ class System:
         assert future.result().results[0].successful
         self.node.destroy_client(client)
 
-    def finish(self, timeout: float = 120.0) -> Recording:
-        """Wait for the bridge's ``duration``, stop the other nodes (recorder last), load."""
+    def finish(self, timeout: float = 60.0) -> Recording:
+        """Wait for the bridge's ``duration``, stop the other nodes (recorder last), load.
+        ``timeout`` [s, wall] below the tests' own, so that a run that does not end says how
+        far it got (the runs here take 5-12 sim s, well under a minute of wall time)."""
         bridge = self.procs.get("sim_bridge")
         if bridge is not None:
             self.spin_until(lambda: bridge.poll() is not None, timeout, "the bridge to finish")
