@@ -166,11 +166,15 @@ class SimBridge(Node):
         self.camera_info = self._camera_info()
         self._info_raw = serialize_message(self.camera_info)  # stamped per frame (cdr)
 
-        self.pub_clock = self.create_publisher(ClockMsg, topics.CLOCK, 10)
-        self.pub_joints = self.create_publisher(JointState, topics.JOINT_STATES, 10)
+        self.pub_clock = self.create_publisher(ClockMsg, topics.CLOCK, topics.PERIOD_DEPTH)
+        self.pub_joints = self.create_publisher(
+            JointState, topics.JOINT_STATES, topics.PERIOD_DEPTH
+        )
         self.pub_image = self.create_publisher(Image, topics.IMAGE, 10)
-        self.pub_info = self.create_publisher(CameraInfo, topics.CAMERA_INFO, 10)
-        self.pub_truth = self.create_publisher(PointStamped, topics.GROUND_TRUTH, 10)
+        self.pub_info = self.create_publisher(CameraInfo, topics.CAMERA_INFO, topics.PERIOD_DEPTH)
+        self.pub_truth = self.create_publisher(
+            PointStamped, topics.GROUND_TRUTH, topics.PERIOD_DEPTH
+        )
         self.sub_state = self.create_subscription(
             JointState, topics.EFFORT_COMMAND, self._on_joint_command, 10
         )

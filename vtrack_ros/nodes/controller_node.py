@@ -135,9 +135,11 @@ class ControllerNode(Node):
         self._due = False  # timer: the period's step waits for its joint state
         self._gains_logged = False
 
-        self._pub_effort = self.create_publisher(JointState, topics.EFFORT_COMMAND, 10)
+        self._pub_effort = self.create_publisher(
+            JointState, topics.EFFORT_COMMAND, topics.PERIOD_DEPTH
+        )
         self._pub_array = (
-            self.create_publisher(Float64MultiArray, topics.EFFORT_CONTROLLER, 10)
+            self.create_publisher(Float64MultiArray, topics.EFFORT_CONTROLLER, topics.PERIOD_DEPTH)
             if p["publish_ros2_control"]
             else None
         )

@@ -35,10 +35,11 @@ class StateOutputs:
 
     def __init__(self, node: Node, p: dict[str, Any], base_frame: str) -> None:
         pub = node.create_publisher
-        self._vec = {name: pub(Vector3Stamped, name, 10) for name in VECTORS}
-        self._object = pub(PointStamped, topics.OBJECT_ESTIMATE, 10)
-        self._phi = pub(Float64MultiArray, topics.PHI_HAT, 10)
-        self._markers = pub(MarkerArray, markers.TOPIC, 10) if p["publish_markers"] else None
+        depth = topics.PERIOD_DEPTH
+        self._vec = {name: pub(Vector3Stamped, name, depth) for name in VECTORS}
+        self._object = pub(PointStamped, topics.OBJECT_ESTIMATE, depth)
+        self._phi = pub(Float64MultiArray, topics.PHI_HAT, depth)
+        self._markers = pub(MarkerArray, markers.TOPIC, depth) if p["publish_markers"] else None
         self._base_frame = base_frame
         self._state_every, self._markers_every = p["state_decimation"], p["markers_decimation"]
         self._periods = 0  # periods offered (state topics with every state_every-th)

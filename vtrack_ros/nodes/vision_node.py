@@ -151,7 +151,7 @@ class VisionNode(Node):
         self._info_raw = b""  # the last camera_info as received (serialised)
         self._info_size: tuple[int, int] | None = None  # its (width, height)
         self._info: CameraInfo | None = None  # deserialised on demand (undistort)
-        self._feature_pub = self.create_publisher(PointStamped, topics.FEATURE, 10)
+        self._feature_pub = self.create_publisher(PointStamped, topics.FEATURE, topics.PERIOD_DEPTH)
         self._debug_pub = self.create_publisher(Image, topics.DEBUG_IMAGE, 2)
         self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
         self.create_subscription(Image, topics.IMAGE, self._on_image, image_qos, raw=True)
