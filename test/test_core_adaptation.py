@@ -168,8 +168,10 @@ def test_a_deferred_step_sends_the_same_torque_and_finishes_to_the_same_state(ro
         np.testing.assert_array_equal(got.tau, want.tau)
         np.testing.assert_array_equal(got.phi_hat, phi)  # not integrated yet
         np.testing.assert_array_equal(deferred.phi_hat, phi)
+        if k == 11:  # the rates' image Jacobian, asked before the next step, sees it done
+            np.testing.assert_array_equal(deferred.image_jacobian(q, y), plain.image_jacobian(q, y))
         if k % 4 == 3:
-            continue  # left to the next step (or the hold)
+            continue  # left to the next step (or the hold, or image_jacobian)
         got = deferred.finish(got)
         assert np.abs(got.phi_hat - phi).max() > 0 and np.abs(got.x_hat - want.x_hat).max() == 0
         for name in ("dy", "s_y", "s_q", "qd_r", "z_hat", "x_hat", "xi", "phi_hat"):

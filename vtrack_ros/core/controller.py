@@ -337,7 +337,8 @@ class TrackingController:
         the torque is computed for the state at t + h, when it will act (:meth:`predict`).
         ``adapt=False`` freezes the observer and the adaptation for this step (hold).
         ``deferred``: leave the integration to :meth:`finish` (the result's x̂ and φ̂ are then
-        the ones τ used); a step left unfinished is finished before the next one (or a hold).
+        the ones τ used); a step left unfinished is finished before anything reads x̂ or φ̂
+        again (the next step, a hold, :meth:`image_jacobian`).
         """
         self._integrate()
         q, qd, y, yd = (np.asarray(a, dtype=float) for a in (q, qd, y, yd))
@@ -471,6 +472,7 @@ class TrackingController:
 
         Initialises x̂ on the ray through y if it is not set yet.
         """
+        self._integrate()
         T_e, J = self.robot.kinematics(np.asarray(q, dtype=float))
         if self.x_hat is None:
             self.x_hat = initial_x_hat(self.camera, T_e, y, self.gains.nominal_depth)
