@@ -1,4 +1,4 @@
-"""Pacing of the realtime bridge to the wall clock at ≤ 1× real time (issue 12), ROS-free.
+"""Pacing of the realtime bridge to the wall clock at ≤ 1× real time, ROS-free.
 
 Sim time follows the wall clock, ``sim ≈ factor · (wall − start)``: ``factor`` is the target
 real-time factor (1, or less on a machine that cannot run the loop at 1×, as Gazebo's

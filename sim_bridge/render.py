@@ -116,8 +116,8 @@ def sphere_coverage(
     None when the sphere is not entirely in front of the camera or not in the image.
     ``Kinv``: K⁻¹ (3, 3) if the caller keeps it (computed otherwise).
 
-    Per frame the cost is numpy's per call (AMD EPYC, issue 15): C = Rᵀ (x − t) instead of a
-    4 × 4 solve, K⁻¹ kept, |∇f| as a square root of squares instead of np.hypot.
+    Written for numpy's per-call cost, which dominates at this size: C = Rᵀ (x − t) instead
+    of a 4 × 4 solve, K⁻¹ kept, |∇f| as a square root of squares instead of np.hypot.
     """
     C = (np.asarray(x, dtype=float) - T_wc[:3, 3]) @ T_wc[:3, :3]  # T_wc⁻¹ x
     if C[2] <= radius * 1.8:  # the bounding cube below must lie in front of the camera
@@ -182,8 +182,7 @@ class DiscRenderer:
         if len(views) > 1:
             alpha /= len(views)
         # roi + α (rgb − roi) rounded, as roi − α (roi − rgb) in OpenCV: the same float32
-        # operations and rounding as numpy's expression, bit for bit, in a third of its time
-        # (issue 15)
+        # operations and rounding as numpy's expression, bit for bit, at a fraction of its cost
         roi = image[r0:r1, c0:c1].astype(np.float32)
         weighted = cv2.multiply(cv2.merge([alpha, alpha, alpha]), cv2.subtract(roi, self._rgb))
         image[r0:r1, c0:c1] = cv2.convertScaleAbs(cv2.subtract(roi, weighted))
@@ -194,10 +193,10 @@ class ImageEffects:
     """What a real camera adds: sensor noise, latency of N frames, dropped frames (seeded).
 
     Noise: Gaussian, ``sigma`` grey levels, the same on the three channels of a pixel: a
-    random window of one precomputed field of twice the image's size each frame (0.3 ms
-    instead of 15 ms for fresh draws; the same sequence for the same seed). Latency:
-    :meth:`apply` returns the frame rendered ``latency`` calls earlier (None until there is
-    one). Dropped frames: a frame is lost with probability ``drop`` (None).
+    random window of one precomputed field of twice the image's size each frame (far cheaper
+    than fresh draws; the same sequence for the same seed). Latency: :meth:`apply` returns the
+    frame rendered ``latency`` calls earlier (None until there is one). Dropped frames: a frame
+    is lost with probability ``drop`` (None).
     """
 
     def __init__(

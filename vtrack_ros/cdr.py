@@ -1,13 +1,12 @@
 """The serialised (CDR) form of the messages the loop sends every period, read and written
-without rclpy's message conversion (issue 15).
+without rclpy's message conversion, whose cost is a large share of the loop's per-period CPU.
 
 Reading: ``sensor_msgs/Image`` and ``CameraInfo``, without copies. ROS-free: the vision node
-subscribes with ``raw=True`` and hands the bytes here. Taking an image
-as a Python message costs a deserialisation into C, a conversion into an ``array.array``
-and the allocations of both (0.17 ms per 640x400 rgb8 frame measured in-process, more
-across processes); :func:`parse_image` reads the few header fields with ``struct`` and
-returns the pixels as a ``memoryview`` of the received bytes (the node's numpy view of it
-keeps the bytes alive; rclpy hands each take a new bytes object, so nothing is reused).
+subscribes with ``raw=True`` and hands the bytes here. Taking an image as a Python message
+costs a deserialisation into C, a conversion into an ``array.array`` and the allocations of
+both; :func:`parse_image` reads the few header fields with ``struct`` and returns the pixels
+as a ``memoryview`` of the received bytes (the node's numpy view of it keeps the bytes alive;
+rclpy hands each take a new bytes object, so nothing is reused).
 
 Layout (OMG CDR / XCDR2 plain, as rmw_fastrtps and rmw_cyclonedds write it): a 4-byte
 encapsulation header (its second byte: 0 or 6 big-endian, 1 or 7 little-endian), then the
@@ -16,9 +15,8 @@ length (the terminating NUL included) and its bytes, a sequence a uint32 count a
 
 Writing (:class:`Writer` and the message builders below): the bytes rmw_fastrtps would send
 (plain CDR, little-endian, encapsulation ``00 01 00 00``, zero padding), for
-``Publisher.publish(bytes)``, which hands them to rmw as they are. Building a small message
-object and converting it for rmw took about 40 µs of a publish's 60 µs to one subscriber in
-another process; these builders take a few µs (measured on a 2-core AMD EPYC). Subscribers
+``Publisher.publish(bytes)``, which hands them to rmw as they are: building a message object
+and converting it for rmw is most of a publish's cost (docs/results.md, "Speed"). Subscribers
 receive ordinary messages: test_cdr deserialises every builder's output with rclpy.
 """
 

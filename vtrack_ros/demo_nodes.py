@@ -103,11 +103,10 @@ def child_setup(nice: int) -> Callable[[], None]:
 
     With ``kernel.sched_autogroup_enabled`` (the default of most distributions) a nice value
     only orders the threads of one session, and each node has a session of its own (its
-    process group), shared with nobody: the CPU went to sessions in equal parts whatever
-    their nice (measured beside a lockstep demo, nice -10 alone: the realtime vision node got
-    78 frames of 244 in its first 2.4 s, the controller answered 83 joint states, and the loop
-    diverged). So the session's autogroup gets the same nice value (``/proc/self/autogroup``,
-    after the setsid of ``start_new_session``)."""
+    process group), shared with nobody: the CPU goes to sessions in equal parts whatever
+    their nice, and a nice value alone leaves a realtime node starved beside a lockstep demo.
+    So the session's autogroup gets the same nice value (``/proc/self/autogroup``, after the
+    setsid of ``start_new_session``)."""
 
     def setup() -> None:
         _die_with_parent()
@@ -260,9 +259,8 @@ class Monitor(Node):
     1, belongs to a second node that is never spun, and :meth:`poll` (called by the demo's
     spin loop, every 0.05 s at most) takes the newest. Times of samples are the messages'
     reception times (wall clock), so the real-time factor does not depend on when they were
-    taken. Measured on 10 s lockstep demos (issue 15; docs/results.md,
-    ``loop-profile-epyc-before`` and ``-after``, with the other changes of that step): the
-    demo's process 1.18 -> 0.31 ms of CPU per control period.
+    taken. Polling the newest keeps the demo's own CPU per period small (docs/results.md,
+    "Speed").
     """
 
     def __init__(self, context: Context) -> None:

@@ -6,9 +6,8 @@ One place for the names the nodes, the recorder and the analysis share.
 # History (keep last) of the per-period reliable publishers. A sample a reader missed (a full
 # shared-memory port, a descheduled process) is resent after the writer's next heartbeat
 # (50 ms, config/fastdds.xml) only while it is still in the writer's history: 10 samples are
-# 50 ms of a lockstep loop at 2x real time, and CI lost 40 ms of every recorded topic in a
-# bag (0.38-0.41 s of sim time, test_faults); 100 are 0.33 s at 3x. Not the camera frames
-# (768 kB each).
+# only 50 ms of a lockstep loop at 2x real time, too few to outlast a heartbeat with margin;
+# 100 are 0.33 s at 3x. Not the camera frames (768 kB each).
 PERIOD_DEPTH = 100
 
 # inputs from the robot and camera

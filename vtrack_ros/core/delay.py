@@ -1,12 +1,11 @@
-"""Actuation delay measured from the effort a driver reports back (issue 12), ROS-free.
+"""Actuation delay measured from the effort a driver reports back, ROS-free.
 
 The prediction of the torque law (``Gains.prediction``: compute the command for the state
 this far after its sample) must equal the time from a sample to the moment its command acts.
 In lockstep that is known; against a bridge or driver on its own clock it is the sum of
 transports, the wait for the controller's turn on the CPU and its compute, which on a slow
-or loaded machine is two to four periods and varies (measured on a 2-core AMD EPYC: median
-19-38 ms where the fixed estimate plus the joint state's age gave 13 ms, and the loop
-diverged).
+or loaded machine is several periods and varies, more than a fixed estimate can cover
+(docs/results.md, "Real time").
 
 A JointState's ``effort`` of a simulator, or of a ros2_control effort interface that echoes
 the command, is the torque in force at its sample time. When it equals a command sent for

@@ -119,14 +119,14 @@ def B_dot_x(D: np.ndarray, z: float, qd: np.ndarray, yd: np.ndarray) -> np.ndarr
     """Ḃ [x; 1] (2,) for the point x of D = D(q, y, x) (2, n) and z = z(q, x): D q̇ − z ẏ by
     Property 2 (z ẏ − D q̇ = −Ḃ ρ for any ρ; test_property_2_holds_for_any_rho). The
     controller needs Ḃ only applied to x̂, and D̂, ẑ at hand make it two operations instead
-    of :func:`B_dot`'s matrix (15 µs on the AMD EPYC, issue 15)."""
+    of :func:`B_dot`'s matrix."""
     return D @ qd - z * yd
 
 
 def inverse_2x2(A: np.ndarray, shift: float = 0.0) -> np.ndarray:
     """(A + shift I)⁻¹ (2, 2) by the adjugate over the determinant: numpy's general routines
-    cost 15-20 µs at this size (AMD EPYC, issue 15), this 3 µs. Raises LinAlgError, as numpy
-    does, for a singular matrix (test_core_identities compares with numpy)."""
+    cost several times as much at this size. Raises LinAlgError, as numpy does, for a singular
+    matrix (test_core_identities compares with numpy)."""
     (a, b), (c, d) = A.tolist()
     if shift:
         a, d = a + shift, d + shift

@@ -1,6 +1,6 @@
 """A plant whose dynamic parameters are not the controller's: seeded, physically consistent errors.
 
-Issue 13: ``--param-scale`` scales every parameter by one factor, an error the regressor (11)
+``--param-scale`` scales every parameter by one factor, an error the regressor (11)
 represents along a single direction of φ. Here each physical quantity of each body gets its own
 random relative error up to F, drawn in a parametrisation in which every draw is a physical
 body, then the 10 parameters of (9) are rebuilt from it:

@@ -29,7 +29,7 @@ move toward a point deep inside, so the result is in C exactly. Every iterate is
 W-projection onto a superset of C, so each one, not only the limit, is no farther from the
 true φ. The cuts active in a body's last projection start its next one (φ̂ moves little in
 a control period): in the closed loop one or two programmes per projection (3-DOF arm, 0.5×
-parameters), about 0.2 ms. A φ̂ that is already in C is returned unchanged (bit for bit).
+parameters). A φ̂ that is already in C is returned unchanged (bit for bit).
 """
 
 from __future__ import annotations
@@ -127,7 +127,7 @@ class PhysicalSet:
         λ_min(J̃ + ΔJ̃) ≥ λ_min(J̃) − ‖ΔJ̃‖_F from the last point where they were computed
         (``hints["reference"]``) already shows every body inside (φ̂ moves little in a step):
         ‖ΔJ̃_i‖_F² ≤ (λ_min,i + TOL)², the squares of every body at once from one quadratic
-        form (numpy's per-call cost, issue 15)."""
+        form (numpy's per-call cost dominates at this size)."""
         m = 10 * self.n
         bodies = phi[:m].reshape(self.n, 10)
         if "gram" not in self.hints:  # fixed by the scaling: made once, kept in hints
@@ -256,9 +256,9 @@ def _dual_active_set(Q: np.ndarray, r: np.ndarray, slack: float) -> np.ndarray |
     Q = G Gᵀ (k, k) positive semi-definite) by the active-set method of Lawson and Hanson's
     NNLS on its normal equations: a row joins where the KKT conditions are most violated, the
     free μ solve Q_PP μ_P = r_P, and a step that would make one negative stops where it reaches
-    0 (that row leaves). Exact in finitely many steps; a handful for k ≤ 7 rows, where the
-    exhaustive search solved up to 2^k systems (up to 30 ms a control step when φ̂ pressed
-    against C). None if rounding leaves the KKT conditions unmet (the caller then searches)."""
+    0 (that row leaves). Exact in finitely many steps; a handful for k ≤ 7 rows, where an
+    exhaustive search solves up to 2^k systems. None if rounding leaves the KKT conditions
+    unmet (the caller then searches)."""
     k = len(r)
     mu = np.zeros(k)
     free = np.zeros(k, dtype=bool)

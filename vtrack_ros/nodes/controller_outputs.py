@@ -6,8 +6,7 @@ time, period, feature age), ``/vtrack/phi_hat`` and, while tracking, the image e
 those, the RViz markers (x̂, the true target from ``/vtrack/ground_truth/object`` when a
 simulator publishes it, the line of sight through the feature). Message building only: the
 values come from the core's :class:`~vtrack_ros.core.controller.StepResult`. All but the
-markers go out serialised by :mod:`vtrack_ros.cdr` (issue 15: a third of the cost of a
-message object each).
+markers go out serialised by :mod:`vtrack_ros.cdr`, cheaper than a message object each.
 """
 
 from __future__ import annotations

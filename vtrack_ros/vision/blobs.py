@@ -84,7 +84,7 @@ def refine(score: np.ndarray, blob: np.ndarray) -> tuple[float, float, float]:
     ring = cv2.dilate(grown, _K3) & ~grown
     # the band's pixels as flat indices, taken from each array (a few hundred of ~10^4:
     # cheaper than a boolean index of the whole ROI each time, the same values in the same
-    # order; issue 15)
+    # order)
     band = np.flatnonzero((grown > 0) & (core == 0))
     weights = (core > 0).astype(np.float32)
     if not len(band):  # the blob fills the whole ROI: no edge to weigh
@@ -121,7 +121,7 @@ def refine(score: np.ndarray, blob: np.ndarray) -> tuple[float, float, float]:
 
 def _median(a: np.ndarray) -> float:
     """np.median of a 1-D array (bit for bit) by one partition, without np.median's general
-    machinery (a fifth of refine's cost on this machine, issue 15)."""
+    machinery, a noticeable share of refine's cost."""
     n = len(a)
     k = n // 2
     if n % 2:

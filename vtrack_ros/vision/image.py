@@ -94,8 +94,7 @@ def to_rgb(pixels: np.ndarray, encoding: str) -> np.ndarray:
     """(H, W, 3) uint8 RGB of a colour image; raises :class:`ImageError` for mono.
 
     rgb8: ``pixels`` themselves (a view: a crop's rows strided, read-only when they are the
-    received bytes; OpenCV reads it as it is, a copy cost 17 µs of a 293 x 293 window's
-    detection, issue 15)."""
+    received bytes; OpenCV reads it as it is, so no copy is paid per detection)."""
     if encoding not in COLOUR:
         raise ImageError(f"the colour method needs a colour image, got {encoding}")
     if encoding == "rgb8":

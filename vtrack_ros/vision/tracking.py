@@ -16,9 +16,9 @@ class Predictor:
     ``max(min_window, window_scale * radius)`` plus the predicted displacement (the error of a
     wrong velocity is of that order). After ``max_misses`` frames in a row without the target,
     or a time that does not increase, the history is forgotten and the full image is searched.
-    ``window_scale`` 1.5: the blob and half its radius again around the prediction (3 until
-    issue 15: the window's pixels were most of the detector's time, 0.98 -> 0.68 ms a frame
-    for a 97 px target; a blob the window cuts is searched in the full image).
+    ``window_scale`` 1.5: the blob and half its radius again around the prediction (the
+    window's pixels are most of the detector's time, docs/results.md "Speed"; a blob the
+    window cuts is searched in the full image).
     """
 
     window_scale: float = 1.5
