@@ -1,4 +1,4 @@
-"""Accuracy and robustness tables of the ROS-free simulator (issues 7, 11 and 13).
+"""Accuracy and robustness tables of the ROS-free simulator.
 
     python bench/accuracy.py [--robot NAME|FILE.yaml] [--jobs 2] [--duration 20]
                              [--part all|matrix|robustness] [--out docs/results.md]
@@ -7,7 +7,7 @@
 reference cell (4 cm, 0.3 Hz circle at 0.45 m; exact parameters; x̂(0) at the true depth;
 ideal measurement), for every controller (section ``accuracy``).
 
-``robustness`` (issue 13, section ``robustness``): a plant that is not the model (per-parameter
+``robustness`` (section ``robustness``): a plant that is not the controller's model (per-parameter
 errors up to 30 %, Coulomb friction 0.02 N m, 16-bit encoder with the velocity differentiated
 from it) over 5 seeds, per seed, and each effect alone; and where the observer matters: x̂(0)
 off the ray or at the wrong depth, a target approaching and receding, low λ, paper against
@@ -15,7 +15,7 @@ no_observer with the 3-D error |x̂ − x| beside the image error.
 
 On one robot description (default arm3dof; another robot's sections get ``_NAME``). Each part
 prints its table and writes it into the results file between markers, with the date, the
-machine's CPU and the commit it ran on, and checks the issues' goals. Every run also checks
+machine's CPU and the commit it ran on, and checks the goals. Every run also checks
 that φ̂ ends physical (per body: m > 0, pseudo-inertia positive semi-definite); the plant
 table gives the Coulomb parameters φ̂ adapted to (the last n of φ̂, core/robot.py).
 """
@@ -70,7 +70,7 @@ MOVING = {
 }
 
 
-# issue 13: the plant that is not the model (5 seeds of parameter errors)
+# a plant that is not the controller's model (5 seeds of parameter errors)
 PLANT_ERROR = {"param_error": 0.3, "coulomb": 0.02, "encoder_bits": 16,
                "velocity_source": "differentiated"}  # fmt: skip
 PLANT_SEEDS = range(5)
@@ -201,13 +201,13 @@ def goals(rows: list[dict]) -> list[str]:
     out.append(f"- noise + latency on the 0.3 Hz circle ≤ 2 px RMS: {verdict} ({nl:.2f} px)")
     half = rms("params 0.5x", "paper")
     out.append(
-        f"- issue 11, circle ≤ 1 px RMS with exact parameters: {'met' if ref <= 1 else 'NOT met'} "
+        f"- circle ≤ 1 px RMS with exact parameters: {'met' if ref <= 1 else 'NOT met'} "
         f"({ref:.3f} px); ≤ 2 px with 0.5× parameters: {'met' if half <= 2 else 'NOT met'} "
         f"({half:.3f} px)"
     )
     gain = rms("params 0.5x", "no_adaptation") / max(half, 1e-9)
     out.append(
-        f"- issue 11, 0.5× parameters: paper ≥ 10× below no_adaptation: "
+        f"- 0.5× parameters: paper ≥ 10× below no_adaptation: "
         f"{'met' if gain >= 10 else 'NOT met'} ({gain:.0f}×)"
     )
     beyond = [f"{r['cell']} ({r['controller']})" for r in rows if r["joint_limit_excess_rad"]]
@@ -388,8 +388,8 @@ def robustness_part(args: argparse.Namespace, version: str) -> str:
         rows = _pool_map(plant_jobs + obs_jobs, args.jobs)
     plant, observer = rows[: len(plant_jobs)], rows[len(plant_jobs) :]
     text = "\n".join([
-        "## A plant that is not the model, and where the observer matters (issue 13, "
-        f"{args.robot_name})",
+        "## A plant that is not the controller's model, and where the observer matters "
+        f"({args.robot_name})",
         "",
         header("robustness", args, time.perf_counter() - t0, load0, version),
         "",
@@ -426,7 +426,7 @@ def robustness_part(args: argparse.Namespace, version: str) -> str:
         "",
         observer_table(observer),
         "",
-        "Goals (issue 13):",
+        "Goals:",
         *robustness_goals(plant, observer),
     ])  # fmt: skip
     write_section(Path(args.out), _section("robustness", args.robot_name), text)

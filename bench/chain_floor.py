@@ -349,10 +349,9 @@ def report(
         text.append(
             "`GLIBC_TUNABLES` (trim and mmap thresholds of 256 MB) keeps freed image buffers in "
             "the heap: without it this bench's vision process, which drops each image at once, "
-            "was handed fresh pages for some runs' images (about 530 minor faults a period, "
-            "2-3 ms of CPU; bimodal from run to run), while the real vision node took 0-2 "
-            "faults a second over three lockstep demos (2026-12-22, AMD EPYC), so with it the "
-            "floor is the nodes' case."
+            "is handed fresh pages for some runs' images (hundreds of minor faults a period; run "
+            "without the tunables to see them), while the real vision node takes almost none, "
+            "so with it the floor is the nodes' case."
         )
     if notes:
         text.append("Notes: " + "; ".join(notes) + ".")

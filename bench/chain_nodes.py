@@ -1,4 +1,4 @@
-"""The nodes of bench/chain_floor.py: the lockstep chain's messaging with no work (issue 15).
+"""The nodes of bench/chain_floor.py: the lockstep chain's messaging with no work.
 
 ``child(args)`` runs one role (bridge, vision, controller, recorder) or all of them in one
 process (``composed``) as ``python bench/chain_floor.py --role ROLE`` does; the topology says

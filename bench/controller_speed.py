@@ -6,8 +6,8 @@ For the 3-DOF arm (config/arm3dof.urdf, camera_optical_frame), the 6-DOF UR5 (to
 7-DOF Panda (panda_hand, fingers locked) of example-robot-data, each controller type runs
 ``--steps`` periods on a moving target seen from a moving arm; per period it times
 ``TrackingController.step`` alone and the node's whole period work (``FeatureRates.at`` with
-the image Jacobian, then ``step``), and prints median and p99 [ms] against the issue's goal
-(median ≤ 0.3 ms, p99 ≤ 1 ms for the step) and the Panda's paper step against issue 11's goal
+the image Jacobian, then ``step``), and prints median and p99 [ms] against the goal
+(median ≤ 0.3 ms, p99 ≤ 1 ms for the step) and the Panda's paper step against its goal
 (≤ 2× the 3-DOF step); ``--out`` writes the table into its section of docs/results.md. ``--node
 S`` then starts the controller node as a process (wall time, 100 Hz timer) fed with joint
 states and features at 100 Hz by this process for S seconds, and prints the period between its

@@ -1,4 +1,4 @@
-"""What each departure of the package from the paper as printed does (issue 13).
+"""What each departure of the package from the paper as printed does.
 
     python bench/departures.py [--robot arm3dof [ur5 ...]] [--jobs 2] [--duration 20]
                                [--out docs/results.md] [--readme README.md]
@@ -279,7 +279,7 @@ def main(argv: list[str] | None = None) -> int:
         f"{simulate.DIVERGED_PX:g} px or the target behind the camera)."
     )
     text = [
-        "## Departures from the paper as printed (issue 13)",
+        "## Departures from the paper as printed",
         "",
         header,
         "",

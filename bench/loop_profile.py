@@ -1,4 +1,4 @@
-"""Where the lockstep loop's CPU goes, per node process and control period (issue 15).
+"""Where the lockstep loop's CPU goes, per node process and control period.
 
     python bench/loop_profile.py [--duration 10] [--runs 1] [--label before] [--no-spy]
                                  [--baseline TREE] [--demo-option=--X ...] [--out docs/results.md]

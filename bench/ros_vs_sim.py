@@ -1,4 +1,4 @@
-"""The full ROS stack against the ROS-free simulator on the same runs (issue 7).
+"""The full ROS stack against the ROS-free simulator on the same runs.
 
     python bench/ros_vs_sim.py [--robot NAME|FILE.yaml] [--duration 20] [--out docs/results.md]
                                [--runs runs/bench-ros]
@@ -101,7 +101,7 @@ def main(argv: list[str] | None = None) -> int:
         "|" + "---|" * 11,
         *rows,
         "",
-        f"Largest relative RMS difference: {100 * worst:.0f} % (Δ = ROS − ROS-free; issue 11's "
+        f"Largest relative RMS difference: {100 * worst:.0f} % (Δ = ROS − ROS-free; "
         "goal: within 10 %).",
     ])  # fmt: skip
     print(text)

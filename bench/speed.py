@@ -1,4 +1,4 @@
-"""Speed figures of issue 7, one command: ``python bench/speed.py``.
+"""The speed figures, one command: ``python bench/speed.py``.
 
     python bench/speed.py [--steps 2000] [--frames 300] [--repeat 3] [--demo 20]
                           [--jitter 60] [--out docs/results.md] [--runs runs/bench-speed]
@@ -46,7 +46,7 @@ from vtrack_ros.core.gains import CONTROLLER_TYPES  # noqa: E402
 from vtrack_ros.nodes.runtime import use_default_dds_profile  # noqa: E402
 
 PERIOD = 0.01  # s, the controller's 100 Hz loop
-GOAL_FPS, GOAL_BRIDGE_RTF = 300.0, 3.0  # issue 3
+GOAL_FPS, GOAL_BRIDGE_RTF = 300.0, 3.0  # fast renderer frames/s, bridge real-time factor
 
 
 def num(x: float | None, digits: int = 2) -> str:
@@ -87,7 +87,7 @@ def core(steps: int, repeat: int) -> tuple[str, list[str]]:
         + table(head, rows)
     )
     return text, [
-        f"- issue 5, core step ≤ {g50} ms p50 and ≤ {g99} ms p99 (3-DOF, every controller): "
+        f"- core step ≤ {g50} ms p50 and ≤ {g99} ms p99 (3-DOF, every controller): "
         f"{verdict} (slowest p50 {worst50:.3f} ms, p99 {worst99:.3f} ms)"
     ]
 
@@ -112,7 +112,7 @@ def vision(frames: int, node_seconds: float, repeat: int) -> tuple[str, list[str
         f"features of {sent} images; callback → publish {i50:.3f} ms median ({i99:.3f} p99), "
         f"publish → feature received {t50:.3f} ms median ({t99:.3f} p99)."
     )
-    return text, ["- issue 4, vision at 640x400 (median, worst target size): " + "; ".join(goals)]
+    return text, ["- vision at 640x400 (median, worst target size): " + "; ".join(goals)]
 
 
 def bridge(seconds: float, repeat: int) -> tuple[str, list[str]]:
@@ -139,7 +139,7 @@ def bridge(seconds: float, repeat: int) -> tuple[str, list[str]]:
     )
     text += table(["what", "value"], rows)
     return text, [
-        f"- issue 3, fast renderer ≥ {GOAL_FPS:g} frames/s: "
+        f"- fast renderer ≥ {GOAL_FPS:g} frames/s: "
         f"{'met' if fast >= GOAL_FPS else 'NOT met'} ({fast:.0f}); bridge ≥ {GOAL_BRIDGE_RTF:g}× "
         f"real time in lockstep (with the image subscriber): "
         f"{'met' if rtf_img >= GOAL_BRIDGE_RTF else 'NOT met'} ({rtf_img:.1f}×)"
@@ -240,7 +240,7 @@ def main(argv: list[str] | None = None) -> int:
         parts.append(text)
         goals += g
     wall = time.perf_counter() - t0
-    goals.append(f"- issue 7 time budget (< 30 min, aim 15): this bench took {wall / 60:.1f} min")
+    goals.append(f"- this bench within 30 min (aim 15): it took {wall / 60:.1f} min")
     text = "\n\n".join([
         "## Speed",
         f"{machine()}; `python bench/speed.py` took {wall:.0f} s wall; load average "

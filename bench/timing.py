@@ -1,4 +1,4 @@
-"""How much delay the loop tolerates (issue 12), in the ROS-free simulator (lockstep).
+"""How much delay the loop tolerates, in the ROS-free simulator (lockstep).
 
     python bench/timing.py [--jobs 2] [--duration 20] [--seeds 5] [--out docs/results.md]
 
@@ -8,8 +8,8 @@ after its sample (0, 5, 10, 12, 15, 20 ms), camera latency 0, 1, 2 frames, and t
 or half a period (a random phase of each tick, uniform in [0, 5 ms], added to the delay); exact
 and 0.5× parameters. Runs without jitter are deterministic (one run); with
 jitter, ``--seeds`` seeds. A run succeeds when it did not diverge and its image error after
-settling (t ≥ duration / 2) is ≤ 2 px RMS. The realtime rows of issue 12's matrix (the ROS
-bridge on the wall clock) are not here. Writes the ``timing`` section of docs/results.md.
+settling (t ≥ duration / 2) is ≤ 2 px RMS. The realtime rows of the matrix (the ROS bridge
+on the wall clock) are bench/realtime.py's. Writes the ``timing`` section of docs/results.md.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from results import load_average, machine, write_section
 
 from vtrack_ros.simulate import SimSettings, load_config, run
 
-DELAYS = (0.0, 0.005, 0.01, 0.012, 0.015, 0.02)  # s: issue 12's, and 12, 15 ms for the edge
+DELAYS = (0.0, 0.005, 0.01, 0.012, 0.015, 0.02)  # s: 0-20 ms, with 12, 15 ms to find the edge
 LATENCIES = (0, 1, 2)  # frames (control periods)
 JITTER = 0.005  # s
 PARAM_SCALES = (1.0, 0.5)
@@ -157,7 +157,7 @@ def main(argv: list[str] | None = None) -> int:
         "",
         table(rows),
         "",
-        "Goals (issue 12):",
+        "Goals:",
         *goals(rows),
     ])  # fmt: skip
     print(text)

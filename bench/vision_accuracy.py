@@ -4,7 +4,7 @@
 
 Tables: RMS error [px] by target diameter and noise (flat red disc, shaded red sphere,
 bright blob), the bias of a disc cut by the image border by visible fraction of its diameter,
-and ArUco centres by marker side. Goals (issue 4): <= 0.2 px RMS noise-free, <= 0.5 px with
+and ArUco centres by marker side. Goals: <= 0.2 px RMS noise-free, <= 0.5 px with
 noise sigma = 5 grey levels, for 6-60 px diameters.
 """
 

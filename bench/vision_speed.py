@@ -27,7 +27,7 @@ from vtrack_ros.vision.detector import Detector, DetectorConfig, Window
 from vtrack_ros.vision.image import bayer
 from vtrack_ros.vision.tracking import Predictor
 
-GOALS = {"window": 1.0, "full": 3.0}  # ms median at 640x400 (issue 4)
+GOALS = {"window": 1.0, "full": 3.0}  # ms median at 640x400
 DEFAULT = Predictor()
 
 
