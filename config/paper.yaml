@@ -9,9 +9,8 @@
 #   H ≈ 0.011-0.022 kg m² per joint: at 17 ms sampling gain·dt/H ≈ 1500-5000 (stable needs « 1),
 #   and 1 px/s of s_y already asks for ≈ 0.6 N m, so any error beyond a fraction of a pixel
 #   saturates the 1-2 N m limits. Ours: K2 = 5e-8 (config/controller.yaml).
-#   Measured: `vtrack simulate --config config/paper.yaml` (17 ms, 4 cm circle or static
-#   target) diverges, 90 px RMS with the torques at the 2 N m limit; with
-#   config/controller.yaml (10 ms) 0.12 px RMS on the circle.
+#   So `vtrack simulate --config config/paper.yaml` (17 ms, 4 cm circle or static target)
+#   diverges with the torques at the 2 N m limit, where config/controller.yaml tracks.
 # - K5 = 0.2 is a scalar: K5⁻¹ = 5 on every parameter. Our adaptation gain is
 #   K5⁻¹ = adapt_gain · diag(scale_i²) / h̄, scale_i = max(|φ̂(0)_i|, floor), because masses
 #   (0.1 kg) and inertias (1e-5 kg m²) differ by four orders, and h̄ the mean joint inertia at

@@ -19,8 +19,8 @@ sim_bridge:
     command_timeout: 0.5              # realtime / paused: zero torque once the command is older;
     #                                   longer than the controller's joint_state_timeout + a period,
     #                                   else the arm falls between its last command and the hold;
-    #                                   and than a 0.3 s controller stall (issue 12): with 0.25 the
-    #                                   arm fell for 0.05 s of it and resumed 190 px off
+    #                                   and than a 0.3 s controller stall (test_stalls), which a
+    #                                   shorter timeout turns into a fall
     duration: 0.0                     # sim s after which the node exits 0 (0: until stopped)
     paused: false                     # true withholds /joint_states (fault tests; runtime)
     trajectory:
