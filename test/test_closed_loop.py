@@ -128,7 +128,7 @@ def test_simulate_command_takes_a_robot_file(tmp_path, capsys):
 
 
 def test_an_arm_nobody_ships_tracks_from_a_robot_yaml_with_the_shipped_gains(tmp_path):
-    """Issue 11: a robot YAML written here for the Unitree Z1 of example-robot-data (no config
+    """A robot YAML written here for the Unitree Z1 of example-robot-data (no config
     of this package knows it), run by `vtrack simulate --robot FILE.yaml` with the shipped
     config/controller.yaml. Measured over t >= 2 s of 4 s: 0.783 px exact, 1.344 px with
     0.5x parameters, no_adaptation at 0.5x 66 px (diverged)."""

@@ -227,7 +227,7 @@ def test_inverse_pose_is_kept_only_for_a_pose_that_cannot_change():
 
 def test_kinematics_is_kept_for_the_same_q_only():
     """kinematics hands out its kept, read-only (T_e, J) again for an equal q (another array),
-    and computes them anew for a different q (issue 15)."""
+    and computes them anew for a different q."""
     robot, _ = arm3()
     q = np.array([0.2, -0.3, 0.4])
     T, J = robot.kinematics(q)
@@ -244,9 +244,8 @@ def test_kinematics_is_kept_for_the_same_q_only():
 
 def test_small_solves_match_numpy():
     """inverse_2x2 (the observer's B₃B₃ᵀ system, D̂'s damped pseudo-inverse), the rate fit's
-    Gram inverse and
-    Camera.project's pose inverse, written out for speed (issue 15), agree with numpy's general
-    routines to rounding; singular systems raise LinAlgError as numpy's do."""
+    Gram inverse and Camera.project's pose inverse, written out for speed, agree with numpy's
+    general routines to rounding; singular systems raise LinAlgError as numpy's do."""
     from vtrack_ros.core.estimators import _inverse_gram
 
     rng = np.random.default_rng(15)

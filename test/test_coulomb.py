@@ -1,4 +1,4 @@
-"""Coulomb friction in the model's φ (issue 13): the regressor column sat(q̇_r / ε), its place in
+"""Coulomb friction in the model's φ: the regressor column sat(q̇_r / ε), its place in
 φ, its bounds, and what adapting it buys against a plant with dry friction. Expected values are
 written out here, not taken from the code under test."""
 
@@ -89,10 +89,9 @@ def test_adapted_coulomb_grows_toward_the_plants_and_tracking_improves():
     """Plant with Coulomb friction 0.02 N m on every joint, the model's starting at 0 (φ_c(0)
     = 0), the shipped gains (Coulomb scale floor 0.05 N m), the 0.3 Hz circle, 20 s.
 
-    Measured with the shipped gains: RMS |Δy| over t ≥ 10 s 0.924 px (3.575 px with the former
-    floor 1e-2 N m, 4.31 px before the Coulomb parameters existed); φ̂ Coulomb at 10 s
-    [0.0199, 0.0073, 0.0195], at 20 s [0.0199, 0.0140, 0.0210] N m (joint 2, gravity-loaded,
-    slower; with the floor 1e-2 they were [0.0085, 0.0001, 0.0054] at 20 s)."""
+    Measured with the shipped gains: RMS |Δy| over t ≥ 10 s 0.924 px (3.575 px with a floor of
+    1e-2 N m); φ̂ Coulomb at 10 s [0.0199, 0.0073, 0.0195], at 20 s [0.0199, 0.0140, 0.0210] N m
+    (joint 2, gravity-loaded, slower; with the floor 1e-2 [0.0085, 0.0001, 0.0054] at 20 s)."""
     gains, sim = load_config(None)
     settings = replace(SimSettings(**sim), coulomb=0.02, duration=20.0, settle=10.0)
     res = run(settings, gains)

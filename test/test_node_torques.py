@@ -1,5 +1,5 @@
 """The controller node's first command over rclpy against torques computed here, independently
-of ``TrackingController`` (issue 13: the other node tests compare with the core they run).
+of ``TrackingController`` (the other node tests compare with the core they run).
 
 The expected torques are the paper's formulas written out: (16) q̇_r = −D̂⁺(ẑ λ Δy − Ḃ x̂),
 (18) s_q = q̇ − q̇_r, s_y = ẏ + λ Δy, (23) τ = F φ̂ − K1 s_q − D̂ᵀ K2 ẑ s_y − K3 sgn(s_q), with

@@ -1,4 +1,4 @@
-"""runtime.run: what every node process gets besides rclpy's spin (issue 15)."""
+"""runtime.run: what every node process gets besides rclpy's spin."""
 
 from __future__ import annotations
 
@@ -69,7 +69,7 @@ def test_the_stop_flag_ends_a_spin_that_nothing_wakes(ros_env) -> None:
 
 def test_the_executor_parameter_picks_the_executor(context) -> None:
     """Nodes spin on rclpy's EventsExecutor unless ``executor`` says single_threaded; a value
-    that names neither is refused naming the parameter (issue 15)."""
+    that names neither is refused naming the parameter."""
     import pytest
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy

@@ -1,6 +1,6 @@
 """The soak of bench/soak.py, 20 sim seconds (under a wall minute on 2 cores) instead of 10
 minutes: image noise on, lockstep; image error and φ̂ bounded, node memory flat, no period
-missed. The 10-minute run: ``python bench/soak.py`` (numbers in the issue 8 report)."""
+missed. The 10-minute run: ``python bench/soak.py``, which prints its figures."""
 
 from __future__ import annotations
 

@@ -336,7 +336,7 @@ def test_bayer_demosaics_each_colour_order() -> None:
 
 
 def test_refine_median_is_numpys():
-    """refine's one-partition median (issue 15) is np.median's, bit for bit, odd and even."""
+    """refine's one-partition median is np.median's, bit for bit, odd and even."""
     rng = np.random.default_rng(4)
     for n in (1, 2, 3, 10, 11, 500, 501):
         a = rng.normal(size=n).astype(np.float32)

@@ -148,10 +148,10 @@ def test_features_carry_the_image_stamps_and_bad_images_are_dropped(context) -> 
 @pytest.mark.timeout(60)
 @pytest.mark.parametrize("kind", ["single_threaded", "events"])
 def test_camera_info_is_taken_at_each_image_and_used_to_undistort(context, kind: str) -> None:
-    """camera_info is not run by the executor (issue 15): the node takes the latest at each
-    image; a new one (here: distortion added) is used from the next image on. With either
-    executor: the EventsExecutor ran a callback group that refuses to run anything (the first
-    way of polling), its callback consumed each camera_info and nothing was undistorted."""
+    """camera_info is not run by the executor: the node takes the latest at each image; a new
+    one (here: distortion added) is used from the next image on. With either executor: the
+    EventsExecutor runs even a callback group that refuses to run anything, so a callback there
+    would consume each camera_info and nothing would be undistorted."""
     overrides = [
         Parameter("undistort", value=True),
         Parameter("image_reliability", value="reliable"),
@@ -265,9 +265,9 @@ def test_bad_parameters_stop_the_node_naming_them(processes) -> None:
 
 @pytest.mark.parametrize("threads", [1, 0])
 def test_opencv_threads_sets_the_pool_of_the_process(context, threads: int) -> None:
-    """OpenCV's pool (a thread per core by default) cost the vision node 1.17 of 5.68 ms of CPU
-    per period for small windows; by default the node's own thread does the work (issue 15).
-    0 gives OpenCV's default back."""
+    """OpenCV's pool (a thread per core by default) costs the vision node more CPU than it
+    saves for small windows (docs/results.md, "Speed"); by default the node's own thread does
+    the work. 0 gives OpenCV's default back."""
     default = cv2.getNumThreads()
     cv2.setNumThreads(-1)
     everyone = cv2.getNumThreads()
