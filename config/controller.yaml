@@ -12,7 +12,8 @@
 # (plus half the --timer-jitter) unless --prediction is given. Any prediction > 0 without a
 # delay to compensate makes the steps trajectory chatter at the torque limit
 # (test_closed_loop), and 0.01 s with noise drifted φ̂ over 60 s; without prediction 20 ms of
-# delay diverges. Measured figures: docs/results.md, sections timing and departures.
+# delay diverges. Measured figures: docs/results.md, sections "Timing" and "Departures from the
+# paper".
 controller:
   ros__parameters:
     controller_type: paper

@@ -13,7 +13,8 @@
 #   cover the residual).
 # - pinv_damping 1e-6 px m/rad: D̂⁺ = D̂ᵀ(D̂D̂ᵀ)⁻¹ where D̂ has rank 2 (|D̂| ≈ 1e3).
 # Measured against config/controller.yaml, alone and together with the other departures, by
-# bench/departures.py: docs/results.md section "departures" and the README's table.
+# bench/departures.py: docs/results.md section "Departures from the paper" and
+# the README's table.
 controller:
   ros__parameters:
     controller_type: paper
