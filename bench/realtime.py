@@ -1,5 +1,5 @@
 """Does ``vtrack demo --realtime`` hold on a loaded machine? Repeated runs, and the realtime
-part of the timing matrix (its lockstep part: bench/timing.py).
+part of the timing matrix.
 
     python bench/realtime.py [--runs 10] [--duration 15] [--modes sync,timer] [--load none|demo|cpu]
     python bench/realtime.py --matrix [--seeds 1] [--duration 10] [--load ...] [--config F]

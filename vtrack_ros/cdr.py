@@ -1,5 +1,5 @@
 """The serialised (CDR) form of the messages the loop sends every period, read and written
-without rclpy's message conversion, whose cost is a large share of the loop's per-period CPU.
+without rclpy's message conversion, most of the cost of a publish or a take from Python.
 
 Reading: ``sensor_msgs/Image`` and ``CameraInfo``, without copies. ROS-free: the vision node
 subscribes with ``raw=True`` and hands the bytes here. Taking an image as a Python message

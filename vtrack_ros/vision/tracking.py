@@ -17,8 +17,8 @@ class Predictor:
     wrong velocity is of that order). After ``max_misses`` frames in a row without the target,
     or a time that does not increase, the history is forgotten and the full image is searched.
     ``window_scale`` 1.5: the blob and half its radius again around the prediction (the
-    window's pixels are most of the detector's time, docs/results.md "Speed"; a blob the
-    window cuts is searched in the full image).
+    detector's time grows with the window's pixels, docs/results.md "Speed"; a blob the window
+    cuts is searched in the full image).
     """
 
     window_scale: float = 1.5
