@@ -137,13 +137,20 @@ def inverse_2x2(A: np.ndarray, shift: float = 0.0) -> np.ndarray:
 
 
 def damped_pinv(A: np.ndarray, damping: float) -> np.ndarray:
-    """Aᵀ (A Aᵀ + μ² I)⁻¹ (A is k × m with k ≤ m): the right pseudo-inverse, damped by μ.
+    """Aᵀ (A Aᵀ + μ² I)⁻¹ (A is k × m): the right pseudo-inverse, damped by μ.
 
     For k = 2 (the image task, twice a control step) the inverse is :func:`inverse_2x2`
-    with the shift μ², a fraction of numpy's general inverse's cost at this size.
+    with the shift μ², a fraction of numpy's general inverse's cost at this size. For k > m
+    (more image rows than joints: several points) A Aᵀ is singular and its shifted inverse
+    ill-conditioned for a small μ, so the equal (AᵀA + μ² I)⁻¹ Aᵀ is solved instead (the
+    damped least-squares solution).
     """
+    k, m = A.shape
+    if k > m:
+        AtA = A.T @ A
+        AtA.flat[:: m + 1] += damping**2
+        return np.linalg.solve(AtA, A.T)
     AAt = A @ A.T
-    k = AAt.shape[0]
     if k == 2:
         return A.T @ inverse_2x2(AAt, damping**2)
     AAt.flat[:: k + 1] += damping**2  # + μ² I

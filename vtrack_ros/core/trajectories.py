@@ -145,7 +145,7 @@ def load_csv(path: str | Path) -> np.ndarray:
                 if not rows:
                     continue  # header
                 raise ValueError(f"{path}: line {i + 1}: expected t,x,y,z numbers") from None
-            if len(values) != 4 and len(values) != 7 or not all(map(math.isfinite, values)):
+            if len(values) not in (4, 7) or not all(map(math.isfinite, values)):
                 raise ValueError(
                     f"{path}: line {i + 1}: expected 4 finite numbers t,x,y,z "
                     "(or 7 with roll,pitch,yaw)"
