@@ -140,10 +140,12 @@ def test_D_s_q_is_the_projection_of_Z_s_y(n_points):
     assert (np.abs(D @ r.s_q - Zs).max() < 1e-6 * np.abs(Zs).max()) == (n_points == 2)
 
 
-def test_each_points_observer_error_decays_at_K4():
+@pytest.mark.parametrize("known", [None, CORNERS], ids=["per-point", "with-the-depth-term"])
+def test_each_points_observer_error_decays_at_K4(known):
     """(30)-(32) per point: with camera and marker at rest, ξ_i = B_i [x̂_i; 1] after an Euler
-    step of dt is (1 − K4 dt) ξ_i, each point on its own."""
-    ctrl = MultiPointController(MODEL, CAMERA, Gains(K4=(3.0, 7.0)), y_d=Y_D)
+    step of dt is (1 − K4 dt) ξ_i, each point on its own; the depth term along the rays does
+    not change it."""
+    ctrl = MultiPointController(MODEL, CAMERA, Gains(K4=(3.0, 7.0)), y_d=Y_D, model_points=known)
     q = UR5.q0
     x = marker_points(q)
     y, _ = projection(q, x)
@@ -155,6 +157,30 @@ def test_each_points_observer_error_decays_at_K4():
         xi0, xi1 = B @ np.append(x0[i], 1.0), B @ np.append(ctrl.x_hat[i], 1.0)
         assert np.abs(xi0).min() > 0.15  # measured ≥ 0.33 px m: every axis starts off
         np.testing.assert_allclose(xi1, (1 - np.array([3.0, 7.0]) * 0.01) * xi0, rtol=1e-9)
+
+
+def test_the_depth_term_brings_the_estimates_to_the_points_along_their_rays():
+    """With the marker's corners as model points, x̂ started on the rays at 1.4× the true
+    depth: after 2 s (camera and marker at rest) each x̂_i is at its corner (the per-point
+    observer alone leaves them where they started); the pose from the pixels is the one
+    they were made from."""
+    q = UR5.q0
+    x = marker_points(q, shift=(0.01, -0.01, 0.05), roll=0.3)
+    y, _ = projection(q, x)
+    T_c = MODEL.kinematics(q)[0] @ CAMERA.T_ec
+    T_cm = marker.pose_from_pixels(CAMERA, CORNERS, y)
+    corner = T_c @ T_cm @ np.append(CORNERS[2], 1.0)
+    np.testing.assert_allclose(corner[:3], x[2], atol=1e-14)  # measured 5.6e-16 m (rounding)
+    far = T_c[:3, 3] + 1.4 * (x - T_c[:3, 3])
+    errors = {}
+    for known in (None, CORNERS):
+        ctrl = MultiPointController(MODEL, CAMERA, Gains(), y_d=Y_D, model_points=known)
+        ctrl.reset(far)
+        for _ in range(200):
+            ctrl.step(q, np.zeros(6), y, np.zeros((4, 2)), 0.01)
+        errors[known is None] = np.linalg.norm(ctrl.x_hat - x, axis=1).max()
+    assert errors[True] > 0.15  # measured 0.201 m: the per-point observer keeps the depth
+    assert errors[False] < 1.4e-5  # measured 7.0e-6 m (Euler at the rate 5 /s over 2 s)
 
 
 def test_the_stacked_image_gain_gives_the_image_bandwidth():
@@ -217,29 +243,32 @@ def test_relative_errors_read_distance_roll_and_tilt():
 
 
 @pytest.mark.parametrize(
-    ("n_points", "offset", "end_ratio", "dissipation_rel"),
+    ("n_points", "offset", "end_ratio", "dissipation_rel", "known"),
     [
         # measured: V 479 -> 2.13 in 1 s (×0.0045; ½Σξᵀξ dominates at first), the drop 2.5 %
         # above the integral of the dissipation (zero-order hold, Euler on ξ), ΔV ≤ −2.6e-3
-        pytest.param(2, 0.01, 0.009, 0.05, id="2-points-x_hat-off"),
+        pytest.param(2, 0.01, 0.009, 0.05, None, id="2-points-x_hat-off"),
         # measured: V 955 -> 2.15 (×0.0022), drop 2.5 % above, ΔV ≤ −4.6e-3
-        pytest.param(4, 0.01, 0.0045, 0.05, id="4-points-x_hat-off"),
+        pytest.param(4, 0.01, 0.0045, 0.05, None, id="4-points-x_hat-off"),
+        # measured: with the depth term the same to 4 digits (x̂ started at the true depth)
+        pytest.param(4, 0.01, 0.0045, 0.05, CORNERS, id="4-points-x_hat-off-depth-term"),
         # measured: V 2.75 -> 2.11 (×0.77, the parameter error), drop 3.4 % above, ΔV ≤ −5.9e-4
-        pytest.param(2, 0.0, 0.85, 0.07, id="2-points-x_hat-on"),
+        pytest.param(2, 0.0, 0.85, 0.07, None, id="2-points-x_hat-on"),
         # measured: V 2.78 -> 2.11 (×0.76), drop 4.3 % above, ΔV ≤ −5.6e-4
-        pytest.param(4, 0.0, 0.85, 0.09, id="4-points-x_hat-on"),
+        pytest.param(4, 0.0, 0.85, 0.09, None, id="4-points-x_hat-on"),
     ],
 )
 def test_lyapunov_function_of_n_points_never_increases(n_points, offset, end_ratio,
-                                                       dissipation_rel):  # fmt: skip
+                                                       dissipation_rel, known):  # fmt: skip
     """V = ½(s_qᵀ H s_q + Σ ξ_iᵀ ξ_i + Δφᵀ K5 Δφ) along the N-point law with adaptation
     (φ̂(0) = 0.5 φ, no parameter box, no projection), x̂ ``offset`` off the corners, the
     marker at rest, the UR5 plant (the model's own dynamics): V decreases at every period and
     by the integral of s_qᵀK1s_q + s_qᵀD̂ᵀK2 Z s_y + Σ ξ_iᵀK4ξ_i, for 2N < n and for 2N > n
-    (least squares, isotropic K2: its image term s_qᵀD̂ᵀK2 Z s_y = k |Π Z s_y|² ≥ 0)."""
+    (least squares, isotropic K2: its image term s_qᵀD̂ᵀK2 Z s_y = k |Π Z s_y|² ≥ 0), and
+    with the observer's depth term (it moves x̂ along the rays, where ξ does not change)."""
     gains = Gains(phi_bound=0.0, physical_projection=False, null_gain=0.0)
     ctrl = MultiPointController(MODEL, CAMERA, gains, phi0=0.5 * MODEL.phi,
-                                y_d=Y_D[:n_points])  # fmt: skip
+                                y_d=Y_D[:n_points], model_points=known)  # fmt: skip
     q0 = UR5.q0
     x = marker_points(q0, shift=(0.005, -0.004, 0.01), roll=0.05)[:n_points]
     ctrl.reset(x + np.array([0.0, offset, 0.0]))
@@ -273,12 +302,14 @@ def test_lyapunov_function_of_n_points_never_increases(n_points, offset, end_rat
 def test_closed_loop_holds_the_marker_and_beats_kinematic_ibvs():
     """UR5, 4 corners of a 4 cm marker on the approach motion (circle, ± 0.1 m along the line
     of sight, ± 15° roll), 6 s, errors from 3 s: the paper's law holds the corners, the
-    distance and the roll; kinematic IBVS with a constant depth does far worse."""
-    s = MarkerSettings(duration=6.0, settle=3.0)
-    paper = run_marker(s).summary
+    distance and the roll, better with the observer's depth term than without; kinematic
+    IBVS with a constant depth does far worse."""
+    paper = run_marker(MarkerSettings(duration=6.0, settle=3.0)).summary
+    alone = run_marker(MarkerSettings(duration=6.0, settle=3.0, depth_gain=0.0)).summary
     ibvs = run_marker(MarkerSettings(law="ibvs_constant", duration=6.0, settle=3.0)).summary
-    assert not paper["diverged"]
-    assert paper["point_rms_px"] < 1.7  # measured 0.849 px
-    assert paper["distance_rms_m"] < 1e-4  # measured 0.051 mm
-    assert paper["roll_rms_rad"] < 6e-5  # measured 3.2e-5 rad (0.0018°)
-    assert ibvs["point_rms_px"] > 10 * paper["point_rms_px"]  # measured 18.3 px, 21.6×
+    assert not paper["diverged"] and not alone["diverged"]
+    assert paper["point_rms_px"] < 0.5  # measured 0.247 px
+    assert paper["distance_rms_m"] < 5e-5  # measured 0.026 mm
+    assert paper["roll_rms_rad"] < 3e-5  # measured 1.4e-5 rad
+    assert 2 * paper["point_rms_px"] < alone["point_rms_px"] < 1.7  # measured 0.849 px
+    assert ibvs["point_rms_px"] > 10 * alone["point_rms_px"]  # measured 18.3 px

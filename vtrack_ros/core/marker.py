@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 
 from vtrack_ros.core.camera import Camera
@@ -48,6 +49,26 @@ def pixels(camera: Camera, T_cm: np.ndarray, points: np.ndarray) -> np.ndarray:
         raise ValueError("a marker point is not in front of the camera (depth ≤ 0)")
     uvw = p @ camera.K.T
     return uvw[:, :2] / uvw[:, 2:]
+
+
+def pose_from_pixels(camera: Camera, points: np.ndarray, y: np.ndarray) -> np.ndarray | None:
+    """T_cm (4, 4): the pose of the object of model points (N, 3) (N ≥ 4) seen at the
+    pixels y (N, 2) or (2N,), by OpenCV's solvePnP (IPPE for coplanar points, SQPnP
+    otherwise; no lens distortion); None when it finds none or one behind the camera."""
+    m = np.asarray(points, dtype=float)
+    planar = np.linalg.matrix_rank(m - m.mean(axis=0), tol=1e-9) <= 2
+    flag = cv2.SOLVEPNP_IPPE if planar else cv2.SOLVEPNP_SQPNP
+    image = np.asarray(y, dtype=float).reshape(-1, 2)
+    try:
+        ok, rvec, tvec = cv2.solvePnP(m, image, camera.K, None, flags=flag)
+    except cv2.error:
+        return None
+    if not ok or not np.all(np.isfinite(tvec)) or tvec[2, 0] <= 0:
+        return None
+    T = np.eye(4)
+    T[:3, :3] = cv2.Rodrigues(rvec)[0]
+    T[:3, 3] = tvec.ravel()
+    return T
 
 
 def desired_pixels(camera: Camera, points: np.ndarray, distance: float) -> np.ndarray:

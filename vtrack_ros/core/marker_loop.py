@@ -7,7 +7,8 @@ rate estimators of `vtrack simulate` hand it) by central differences of the proj
 (q + s q̇, x_i(t + s)). The marker is placed facing the camera at q0 at the description's
 target centre and moves as the trajectory says (position and rotation, base frame).
 
-Laws: ``paper`` (:class:`~vtrack_ros.core.multipoint.MultiPointController`),
+Laws: ``paper`` (:class:`~vtrack_ros.core.multipoint.MultiPointController`, given the
+marker's corners as model points for its depth term unless ``depth_gain`` is 0),
 ``ibvs_true`` and ``ibvs_constant`` (:class:`~vtrack_ros.core.multipoint_ibvs.MultiPointIBVS`
 with the true depths, or the desired distance as the constant depth). ``points`` 4: the
 corners; 1: the marker's centre only (the one-point task, for comparison).
@@ -23,7 +24,7 @@ import numpy as np
 from vtrack_ros.core import marker
 from vtrack_ros.core.description import load_description
 from vtrack_ros.core.gains import ControllerOptions, Gains
-from vtrack_ros.core.multipoint import MultiPointController
+from vtrack_ros.core.multipoint import DEPTH_GAIN, MultiPointController
 from vtrack_ros.core.multipoint_ibvs import MultiPointIBVS
 from vtrack_ros.core.plant import Plant
 from vtrack_ros.core.trajectories import TrajectorySpec, make_trajectory
@@ -43,6 +44,7 @@ class MarkerSettings:
     distance: float | None = None  # m: desired distance; None: the gains' nominal depth
     trajectory: TrajectorySpec = field(default_factory=lambda: TrajectorySpec(kind="approach"))
     param_scale: float = 1.0  # the controller's dynamic parameters × this
+    depth_gain: float = DEPTH_GAIN  # 1/s: the observer's depth term (the marker's pose); 0: none
     duration: float = 10.0  # s
     settle: float = 5.0  # s: the errors are summarised over t ≥ settle
     control_period: float = 0.01  # s
@@ -81,7 +83,8 @@ def run_marker(s: MarkerSettings, gains: Gains | None = None) -> MarkerResult:
     options = ControllerOptions(torque_limit=model.effort_limit)
     args = (model, camera, gains, options, model.phi * s.param_scale, y_d)
     if s.law == "paper":
-        ctrl = MultiPointController(*args)
+        known = model_points if s.points >= 4 else None
+        ctrl = MultiPointController(*args, model_points=known, depth_gain=s.depth_gain)
     else:
         ctrl = MultiPointIBVS(*args, depth=None if s.law == "ibvs_true" else d)
     target = make_trajectory(robot.place(s.trajectory))
@@ -122,7 +125,8 @@ def run_marker(s: MarkerSettings, gains: Gains | None = None) -> MarkerResult:
     late = t >= s.settle
     summary = {
         "robot": robot.name, "law": s.law, "points": s.points, "param_scale": s.param_scale,
-        "trajectory": s.trajectory.kind, "duration_s": s.duration, "settle_s": s.settle,
+        "depth_gain": s.depth_gain, "trajectory": s.trajectory.kind, "duration_s": s.duration,
+        "settle_s": s.settle,
         "point_rms_px": _rms(np.linalg.norm(dy[late], axis=-1)),
         "distance_rms_m": _rms(dist[late]), "roll_rms_rad": _rms(roll[late]),
         "diverged": diverged,

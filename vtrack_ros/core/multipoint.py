@@ -13,6 +13,16 @@ Stacked (2N rows, point after point): D̂ = [D̂_1; …; D̂_N] (2N, n), Z = dia
   paper's observer N times (each ξ̇_i = −K4 ξ_i; no rigid-body coupling of the points);
 - the adaptation (33), the posture term, the limits, the prediction: the one-point class's.
 
+Added to the paper when the object's model points m_i (N, 3) are given (a rigid object of
+known shape, N ≥ 4): the per-point observers leave each x̂_i free along its line of sight
+(ξ_i → 0 says nothing of depth), so the estimates take neither the object's depth nor its
+shape, and D̂ goes wrong in the directions the image barely sees (the tilt of a small
+marker). A depth term moves each x̂_i along its ray only, toward the point x̃_i of the object's
+pose estimated from the N pixels (:func:`~vtrack_ros.core.marker.pose_from_pixels`):
+x̂̇_i += −k_d r_i r_iᵀ (x̂_i − x̃_i), r_i the unit null vector of B₃,i. Since B₃,i r_i = 0,
+ξ̇_i = −K4 ξ_i is unchanged, and so is the Lyapunov argument, in which x̂ enters only through
+ξ and Property 2 (which holds for any x̂) (docs/multipoint.md).
+
 Arrays flow through the one-point law flattened: y, ẏ, y_d (2N,), ẑ repeated per image row
 (2N,), λ, K4 tiled to (2N,), K2 (2N, 2N); x̂ is (N, 3). For N = 1 every array has the one-point
 shape and every operation is the one-point law's, so τ is the same bit for bit (a test).
@@ -25,6 +35,7 @@ from dataclasses import replace
 import numpy as np
 
 from vtrack_ros.core import jacobians as jac
+from vtrack_ros.core import marker
 from vtrack_ros.core.camera import Camera
 from vtrack_ros.core.controller import StepResult, TrackingController, initial_x_hat
 from vtrack_ros.core.gains import ControllerOptions, Gains, model_gains
@@ -42,6 +53,9 @@ def stacked_D(
     return D, z
 
 
+DEPTH_GAIN = 5.0  # 1/s: rate of the observer's depth term along the rays (the default K4's)
+
+
 def image_gain(D: np.ndarray, H_floor: np.ndarray, image_bandwidth: float) -> np.ndarray:
     """K2 = k I (2N, 2N) for a stacked D̂ (2N, n) with 2N > n, H̃ (n, n) the floored inertia at
     the posture: D̂ H̃⁻¹ D̂ᵀ is singular there, so the one-point image_bandwidth · (D̂ H̃⁻¹ D̂ᵀ)⁻¹
@@ -56,7 +70,9 @@ def image_gain(D: np.ndarray, H_floor: np.ndarray, image_bandwidth: float) -> np
 class MultiPointController(TrackingController):
     """Wang–Liu–Chen's law over N points (module docstring); ``y_d`` (N, 2) [px] is required
     and fixes N. ``step`` takes y, ẏ (and ÿ) as (N, 2) (or flattened (2N,)); its result has
-    dy, s_y (N, 2), z_hat (N,), x_hat (N, 3), xi (2N,)."""
+    dy, s_y (N, 2), z_hat (N,), x_hat (N, 3), xi (2N,). ``model_points`` (N, 3) [m], the
+    object's points in its own frame, switch on the observer's depth term at ``depth_gain``
+    [1/s] (0: none)."""
 
     def __init__(
         self,
@@ -67,11 +83,24 @@ class MultiPointController(TrackingController):
         phi0: np.ndarray | None = None,
         y_d: np.ndarray | None = None,
         q_posture: np.ndarray | None = None,
+        model_points: np.ndarray | None = None,
+        depth_gain: float = DEPTH_GAIN,
     ) -> None:
         y_d = np.asarray(y_d if y_d is not None else camera.principal_point, dtype=float)
         if y_d.size % 2 or y_d.size == 0 or not np.all(np.isfinite(y_d)):
             raise ValueError(f"y_d: expected N finite pixel positions (N, 2), got {y_d.tolist()}")
         self.n_points = y_d.size // 2
+        if model_points is not None:
+            model_points = np.asarray(model_points, dtype=float)
+            if model_points.shape != (self.n_points, 3) or self.n_points < 4:
+                raise ValueError(
+                    f"model_points: expected ({self.n_points}, 3) points of the object, at "
+                    f"least 4, got shape {model_points.shape}"
+                )
+        if not (depth_gain >= 0 and np.isfinite(depth_gain)):
+            raise ValueError(f"depth_gain must be finite and ≥ 0 1/s, got {depth_gain}")
+        self.model_points = model_points
+        self.depth_gain = depth_gain
         super().__init__(robot, camera, gains, options, phi0, y_d.reshape(-1), q_posture)
 
     def set_gains(self, gains: Gains) -> None:
@@ -171,7 +200,27 @@ class MultiPointController(TrackingController):
             B3 = B[:, :3]
             rates.append(B3.T @ (jac.inverse_2x2(B3 @ B3.T) @ (-Bd_x[rows] - self.K4[rows] * xi)))
             xis.append(xi)
-        return np.array(rates), np.concatenate(xis)
+        rates = np.array(rates)
+        if self.model_points is not None and self.depth_gain > 0:
+            rates = rates + self.depth_rate(T_e, y)
+        return rates, np.concatenate(xis)
+
+    def depth_rate(self, T_e: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """(N, 3): −k_d r_i r_iᵀ (x̂_i − x̃_i), x̃_i the model point i at the pose estimated
+        from the pixels y (2N,), r_i the unit direction of the ray through y_i (B₃,i r_i = 0);
+        zeros when no pose is found (an addition to the paper; module docstring)."""
+        T_cm = marker.pose_from_pixels(self.camera, self.model_points, y)
+        out = np.zeros_like(self.x_hat)
+        if T_cm is None:
+            return out
+        T = np.asarray(T_e) @ self.camera.T_ec @ T_cm  # the object in the base frame
+        seen = self.model_points @ T[:3, :3].T + T[:3, 3]
+        for i, (x, x_seen) in enumerate(zip(self.x_hat, seen, strict=True)):
+            B3 = jac.B_matrix(self.camera, T_e, y[2 * i : 2 * i + 2])[:, :3]
+            r = np.cross(B3[0], B3[1])
+            r = r / np.linalg.norm(r)
+            out[i] = -self.depth_gain * r * (r @ (x - x_seen))
+        return out
 
     def image_jacobian(self, q: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Ĵ (2N, n): row 2i + a is D̂_i's row a over ẑ_i (x̂ set on the rays if not yet)."""
