@@ -250,8 +250,9 @@ def test_relative_errors_read_distance_roll_and_tilt():
         pytest.param(2, 0.01, 0.009, 0.05, None, id="2-points-x_hat-off"),
         # measured: V 955 -> 2.15 (×0.0022), drop 2.5 % above, ΔV ≤ −4.6e-3
         pytest.param(4, 0.01, 0.0045, 0.05, None, id="4-points-x_hat-off"),
-        # measured: with the depth term the same to 4 digits (x̂ started at the true depth)
-        pytest.param(4, 0.01, 0.0045, 0.05, CORNERS, id="4-points-x_hat-off-depth-term"),
+        # measured, with the depth term and x̂ also 20 % too deep: V 1374 -> 2.17 (×0.0016),
+        # drop 2.5 % above, ΔV ≤ −6.4e-3, x̂ 0.55 mm from the corners at the end
+        pytest.param(4, 0.01, 0.0032, 0.05, CORNERS, id="4-points-x_hat-off-depth-term"),
         # measured: V 2.75 -> 2.11 (×0.77, the parameter error), drop 3.4 % above, ΔV ≤ −5.9e-4
         pytest.param(2, 0.0, 0.85, 0.07, None, id="2-points-x_hat-on"),
         # measured: V 2.78 -> 2.11 (×0.76), drop 4.3 % above, ΔV ≤ −5.6e-4
@@ -271,7 +272,11 @@ def test_lyapunov_function_of_n_points_never_increases(n_points, offset, end_rat
                                 y_d=Y_D[:n_points], model_points=known)  # fmt: skip
     q0 = UR5.q0
     x = marker_points(q0, shift=(0.005, -0.004, 0.01), roll=0.05)[:n_points]
-    ctrl.reset(x + np.array([0.0, offset, 0.0]))
+    start = x + np.array([0.0, offset, 0.0])
+    if known is not None:  # and 20 % beyond the points along the rays, for the depth term
+        c = (MODEL.kinematics(q0)[0] @ CAMERA.T_ec)[:3, 3]
+        start = c + 1.2 * (start - c)
+    ctrl.reset(start)
     plant = Plant(MODEL, q0)
     V, V_dot, image = [], [], []
     for _ in range(100):
@@ -297,6 +302,8 @@ def test_lyapunov_function_of_n_points_never_increases(n_points, offset, end_rat
     assert V[-1] < end_ratio * V[0]
     dissipated = -np.trapezoid(V_dot, dx=0.01)
     assert V[0] - V[-1] == pytest.approx(dissipated, rel=dissipation_rel)
+    if known is not None:
+        assert np.linalg.norm(ctrl.x_hat - x, axis=1).max() < 1.1e-3
 
 
 def test_closed_loop_holds_the_marker_and_beats_kinematic_ibvs():
