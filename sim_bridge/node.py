@@ -4,7 +4,8 @@ Publishes /joint_states (position, velocity, applied effort), /camera/image_raw 
 /camera/camera_info, /vtrack/ground_truth/object (PointStamped, base frame) and /clock; takes
 efforts on /vtrack/effort_command (sensor_msgs/JointState, matched by name; every joint must
 be named once, efforts finite) or on /effort_controller/commands (Float64MultiArray in the
-URDF's joint order). A bad command is dropped with a throttled warning.
+joints' order, the chain's root to tip, as /joint_states lists them). A bad command is dropped
+with a throttled warning.
 
 Time modes (``time_mode``):
 
@@ -72,12 +73,10 @@ from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import Float64MultiArray
 
 from sim_bridge.pacing import Pacer
-from sim_bridge.params import PARAMS, camera_link, multiple, world_config
+from sim_bridge.params import PARAMS, camera_link, make_world, multiple, world_config
 from sim_bridge.render import encode
-from sim_bridge.world import World
 from vtrack_ros import cdr, topics
 from vtrack_ros.core.plant import Actuator
-from vtrack_ros.core.robot import ModelError
 from vtrack_ros.nodes.params import ParameterError, declare, watch
 from vtrack_ros.nodes.runtime import run
 
@@ -129,20 +128,7 @@ class SimBridge(Node):
             raise ParameterError(
                 "parameter 'camera_rate': 1/camera_rate must be a whole number of control periods"
             )
-        try:
-            self.world = World(config)
-        except ModelError as exc:
-            text = str(exc)
-            name = (
-                ("camera_link" if p["camera_link"] else "camera_frame")
-                if "frame" in text
-                else "joints"
-                if "joint" in text
-                else "urdf"
-            )
-            raise ParameterError(f"parameter '{name}': {exc}") from None
-        except ValueError as exc:  # the trajectory and hand_eye were checked in world_config
-            raise ParameterError(f"parameter 'initial_positions': {exc}") from None
+        self.world = make_world(p, config)
         self.period_ns = round(p["control_period"] * 1e9)
         self.mode = p["time_mode"]
         self.lockstep = self.mode == "lockstep"

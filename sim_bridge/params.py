@@ -13,9 +13,10 @@ from typing import Any
 import numpy as np
 
 from sim_bridge.render import ENCODINGS
-from sim_bridge.world import RENDERERS, ImageOptions, WorldConfig
+from sim_bridge.world import RENDERERS, ImageOptions, World, WorldConfig
 from vtrack_ros import topics
 from vtrack_ros.core.camera import hand_eye_pose
+from vtrack_ros.core.robot import ModelError
 from vtrack_ros.core.trajectories import KINDS, TrajectorySpec, make_trajectory
 from vtrack_ros.nodes.params import EXECUTOR, Param, ParameterError
 from vtrack_ros.paths import config_path
@@ -30,8 +31,8 @@ PARAMS = (
     Param(
         "joints",
         ["joint1", "joint2", "joint3"],
-        "controlled joints, the order of joint states and effort arrays; [] = every movable "
-        "joint of the URDF; the others are locked at initial_positions",
+        "controlled joints, listed root to tip (the order of joint states and effort arrays); "
+        "[] = every movable joint of the URDF; the others are locked at initial_positions",
     ),
     Param(
         "camera_link",
@@ -53,8 +54,8 @@ PARAMS = (
     Param(
         "initial_positions",
         [0.05, 0.0, 0.0],
-        "joint angles at t = 0 [rad]: of the joints (their order), or of every movable joint "
-        "(URDF order)",
+        "joint angles at t = 0 [rad]: of the joints, or of every movable joint of the URDF, "
+        "root to tip (each chain's order, whatever the order of the URDF file)",
     ),
     Param("physics_rate", 1000.0, "physics steps per second [Hz]", min=100.0, max=100000.0),
     Param("control_period", 0.01, "period of joint states and commands [s]", 0.0005, 1.0),
@@ -200,6 +201,26 @@ def multiple(x: float, unit: float) -> int | None:
 def camera_link(p: dict[str, Any]) -> str:
     """The link the camera is mounted on: ``camera_link``, or the old ``camera_frame``."""
     return p["camera_link"] or p["camera_frame"]
+
+
+PARAMETER_OF = {"urdf": "urdf", "joints": "joints", "q0": "initial_positions"}  # ModelError.key
+
+
+def make_world(p: dict[str, Any], config: WorldConfig) -> World:
+    """The world of ``config`` (made from ``p``); raises ParameterError naming the parameter at
+    fault (a URDF that cannot be used: 'urdf')."""
+    try:
+        return World(config)
+    except ModelError as exc:
+        name = camera_parameter(p) if exc.key == "camera_link" else PARAMETER_OF.get(exc.key)
+        raise ParameterError(f"parameter '{name or 'urdf'}': {exc}") from None
+    except ValueError as exc:  # the rest was checked in world_config
+        raise ParameterError(f"parameter 'urdf': {exc}") from None
+
+
+def camera_parameter(p: dict[str, Any]) -> str:
+    """The parameter that names the camera's link: ``camera_link``, or the old ``camera_frame``."""
+    return "camera_link" if p["camera_link"] else "camera_frame"
 
 
 def world_config(p: dict[str, Any]) -> WorldConfig:

@@ -12,7 +12,16 @@ URDF's XML with
   the link's mass and inertia, at its centre of mass (a 2 cm cube for a link without inertia);
 - each joint of ``locked`` turned into a fixed joint at that position (revolute: the child
   frame turned by the angle about the axis; prismatic: moved along it), so that Bullet does
-  not simulate it at all.
+  not simulate it at all;
+- an inertia tensor that is not physically possible (a negative principal moment, or one
+  larger than the sum of the other two: Bullet sets such a link's inertia to zero) replaced
+  by the nearest valid one with the same principal axes: negative moments raised to 0, then
+  the two smaller moments raised equally until the triangle inequality holds. For a link that
+  only turns about the axis of the large moment (the paper's link 1) the dynamics do not
+  change; a link that does not move at all (fixed to the root through fixed and locked
+  joints: TIAGo's antennas) is repaired without a word, its inertia takes no part.
+
+``continuous`` joints stay as they are: Bullet loads them as revolute joints without limits.
 
 Links without ``<inertial>`` (``world``, ``tool0``) stay as they are: Bullet, like pinocchio,
 gives them zero mass.
@@ -37,8 +46,9 @@ NO_INERTIA_BOX = 0.02  # m: side of the substitute of a link without inertia
 
 def bullet_urdf(
     xml: str, base_dir: Path | None, locked: Mapping[str, float] | None = None
-) -> tuple[str, list[str]]:
-    """The XML for PyBullet and the URIs of the meshes replaced by primitives.
+) -> tuple[str, list[str], dict[str, np.ndarray]]:
+    """The XML for PyBullet, the URIs of the meshes replaced by primitives and the principal
+    moments (3,) [kg m²] given to the moving links whose inertia was repaired.
 
     ``base_dir``: the URDF's directory (relative mesh paths); ``locked``: joint positions.
     """
@@ -65,7 +75,51 @@ def bullet_urdf(
     for joint in root.findall("joint"):
         if locked and joint.get("name") in locked:
             _freeze(joint, locked[joint.get("name")])
-    return ET.tostring(root, encoding="unicode"), replaced
+    still = _still_links(root)
+    repaired = {}
+    for link in root.findall("link"):
+        moments = _repair_inertia(link)
+        if moments is not None and link.get("name") not in still:
+            repaired[link.get("name")] = moments
+    return ET.tostring(root, encoding="unicode"), replaced, repaired
+
+
+def _still_links(root: ET.Element) -> set[str]:
+    """Links joined to the root link by fixed joints only: they never move."""
+    children: dict[str, list[tuple[str, str]]] = {}
+    for joint in root.findall("joint"):
+        parent, child = joint.find("parent").get("link"), joint.find("child").get("link")
+        children.setdefault(parent, []).append((child, joint.get("type")))
+    parents = {child for pairs in children.values() for child, _ in pairs}
+    still = [link.get("name") for link in root.findall("link") if link.get("name") not in parents]
+    for link in still:  # grows while it is walked
+        still += [child for child, kind in children.get(link, []) if kind == "fixed"]
+    return set(still)
+
+
+def _repair_inertia(link: ET.Element) -> np.ndarray | None:
+    """Make the link's inertia tensor physically possible (module docstring); the principal
+    moments (3,) given, or None when it was possible already (or the link has no mass)."""
+    tensor = link.find("inertial/inertia")
+    mass = link.find("inertial/mass")
+    if tensor is None or mass is None or float(mass.get("value", 0.0)) <= 0:
+        return None
+    given, axes = np.linalg.eigh(_tensor(tensor))
+    moments = np.maximum(given, 0.0)
+    for k in range(3):
+        gap = moments[k] - (moments.sum() - moments[k])
+        if gap > 0:
+            moments[[i for i in range(3) if i != k]] += gap / 2.0
+    if np.array_equal(moments, given):
+        return None
+    fixed = axes @ np.diag(moments) @ axes.T
+    for (i, j), key in zip(
+        ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)),
+        ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"),
+        strict=True,
+    ):
+        tensor.set(key, f"{fixed[i, j]:.17g}")
+    return moments
 
 
 @cache

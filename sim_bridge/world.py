@@ -23,9 +23,11 @@ Physics (one :class:`Arm` per Bullet client, DIRECT mode, fixed base, gravity �
   on the AMD EPYC; test_sim_world compares.)
 - Commanded torques τ are clipped to the URDF's effort limits; that clipped τ is the
   "applied effort" reported.
-- A URDF inertia that is not physically possible (principal moments breaking the triangle
-  inequality, which Bullet refuses and sets to zero) is raised to the nearest valid one,
-  with a warning; the moments about an axis that can only turn about another are free.
+- A URDF inertia that is not physically possible (which Bullet refuses and sets to zero) is
+  raised to the nearest valid one (:mod:`sim_bridge.urdf`), with a warning when the link
+  moves; the moments about an axis that can only turn about another are free.
+- Joint vectors are in the controlled joints' order, the chain's root to tip
+  (:func:`~vtrack_ros.core.robot.urdf_joints`); ``joints`` must list them so.
 
 Camera poses come from the URDF's forward kinematics (pinocchio, double precision) at the
 camera frame (the link the camera is mounted on) times ``hand_eye``, the optical frame
@@ -53,12 +55,12 @@ from sim_bridge.scene import build_scene
 from sim_bridge.urdf import bullet_urdf
 from vtrack_ros.core.camera import PAPER_INTRINSICS, PAPER_RESOLUTION, Camera, hand_eye_pose
 from vtrack_ros.core.description import (
-    MOVABLE,
     RobotDescription,
+    chain_order,
     locked_positions,
     read_urdf,
 )
-from vtrack_ros.core.robot import ModelError, RobotModel
+from vtrack_ros.core.robot import ModelError, RobotModel, urdf_joints
 from vtrack_ros.core.trajectories import TrajectorySpec, make_trajectory
 from vtrack_ros.paths import config_path
 
@@ -83,9 +85,9 @@ class WorldConfig:
     urdf: str = field(default_factory=lambda: str(config_path("arm3dof.urdf")))  # or a URI
     camera_frame: str = "camera_optical_frame"  # the link the camera is mounted on
     hand_eye: tuple[float, ...] = ()  # optical frame in camera_frame, 16 row-major; () = I
-    joints: tuple[str, ...] = ()  # controlled joints; () = every movable joint, URDF order
-    # initial positions: of the controlled joints (joints order), or of every movable joint
-    # (URDF order; the others are locked there); the others default to 0 clipped to limits
+    joints: tuple[str, ...] = ()  # controlled joints, root to tip; () = every movable joint
+    # initial positions: of the controlled joints, or of every movable joint (the others are
+    # locked there), root to tip (urdf_joints); the others default to 0 clipped to limits
     q0: tuple[float, ...] = (0.05, 0.0, 0.0)
     physics_rate: float = 1000.0  # Hz
     intrinsics: tuple[float, float, float, float] = PAPER_INTRINSICS  # fx, fy, cx, cy [px]
@@ -115,7 +117,7 @@ class WorldConfig:
 class Arm:
     """The URDF's arm in a Bullet client, with motor armature and viscous friction (see top)."""
 
-    def __init__(self, client: BulletClient, model: RobotModel, body: int, xml: str) -> None:
+    def __init__(self, client: BulletClient, model: RobotModel, body: int) -> None:
         self.client = client
         self.body = body
         infos = [client.getJointInfo(self.body, j) for j in range(client.getNumJoints(self.body))]
@@ -134,7 +136,6 @@ class Arm:
             client.changeDynamics(
                 self.body, link, linearDamping=0.0, angularDamping=0.0, jointDamping=0.0
             )
-        _repair_inertias(client, self.body, xml, [i[12].decode() for i in infos])
         n = len(self.joints)
         client.setJointMotorControlArray(
             self.body, self.joints, pybullet.VELOCITY_CONTROL, forces=[0.0] * n
@@ -186,41 +187,6 @@ class Arm:
         return self.state()
 
 
-def _repair_inertias(client: BulletClient, body: int, xml: str, links: list[str]) -> None:
-    """Give links whose URDF inertia Bullet zeroed (not physically possible) a valid one.
-
-    A principal moment larger than the sum of the other two is met by raising the other two
-    equally; for a link that only turns about the axis of the large moment (the paper's
-    link 1), the dynamics do not change. Only diagonal URDF inertia tensors are repaired.
-    """
-    tensors = {
-        link.get("name"): link.find("inertial/inertia")
-        for link in ET.fromstring(xml).findall("link")
-    }
-    for index, link in enumerate(links):
-        info = client.getDynamicsInfo(body, index)
-        tensor = tensors.get(link)
-        if info[0] <= 0 or any(info[2]) or tensor is None:
-            continue
-        values = {k: float(tensor.get(k, 0.0)) for k in ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")}
-        if any(values[k] for k in ("ixy", "ixz", "iyz")):
-            raise ValueError(f"link {link}: URDF inertia is not physically possible")
-        given = np.array([values["ixx"], values["iyy"], values["izz"]])
-        moments = given.copy()
-        for k in range(3):
-            gap = moments[k] - (moments.sum() - moments[k])
-            if gap > 0:
-                moments[[i for i in range(3) if i != k]] += gap / 2.0
-        if np.array_equal(moments, given):
-            continue
-        warnings.warn(
-            f"link {link}: URDF inertia breaks the triangle inequality (Bullet zeroes it); "
-            f"using principal moments {moments.tolist()}",
-            stacklevel=3,
-        )
-        client.changeDynamics(body, index, localInertiaDiagonal=moments.tolist())
-
-
 class World:
     """Arm, camera and target, advanced in physics steps; all state is in this object.
 
@@ -235,11 +201,8 @@ class World:
             raise ValueError(f"renderer {cfg.renderer!r}: use one of {', '.join(RENDERERS)}")
         self.dt = 1.0 / cfg.physics_rate
         path, xml, root = read_urdf(cfg.urdf)
-        movable = [j.get("name") for j in root.findall("joint") if j.get("type") in MOVABLE]
-        joints = list(cfg.joints) or movable
-        for name in joints:
-            if name not in movable:
-                raise ModelError(f"joint {name!r} is not a movable joint of the URDF: {movable}")
+        movable = urdf_joints(xml)
+        joints = chain_order(list(cfg.joints) or movable, movable)
         q_init, locked = _initial_positions(root, movable, joints, cfg.q0)
         self.model = RobotModel.from_urdf(xml, cfg.camera_frame, joints, locked=locked)
         self.hand_eye = hand_eye_pose(np.reshape(cfg.hand_eye, (4, 4)) if cfg.hand_eye else None)
@@ -250,8 +213,7 @@ class World:
         c.setGravity(0.0, 0.0, -9.81)
         c.setTimeStep(self.dt)
         c.setPhysicsEngineParameter(numSubSteps=0, deterministicOverlappingPairs=1)
-        body, bullet_xml = _load(c, xml, path.parent, locked)
-        self.arm = Arm(c, self.model, body, bullet_xml)
+        self.arm = Arm(c, self.model, _load(c, xml, path.parent, locked))
         self._joint_names = joints
         # orders: world (joints), arm (Bullet's), pinocchio (the model's)
         self._w_from_a = [self.arm.joint_names.index(n) for n in joints]
@@ -374,7 +336,7 @@ def _initial_positions(
 ) -> tuple[dict[str, float], dict[str, float]]:
     """Initial position of every movable joint, and those of the locked (not controlled) ones.
 
-    ``q0``: the controlled joints' (``joints`` order) or every movable joint's (URDF order).
+    ``q0``: the controlled joints' or every movable joint's (``movable``), root to tip.
     """
     if len(q0) == len(joints):
         given = dict(zip(joints, q0, strict=True))
@@ -383,33 +345,37 @@ def _initial_positions(
         given = dict(zip(movable, q0, strict=True))
         locked = {j: float(v) for j, v in given.items() if j not in joints}
     else:
-        raise ValueError(
+        raise ModelError(
             f"q0 needs {len(joints)} joint angles ({', '.join(joints)}) or {len(movable)} "
-            f"(every movable joint), got {len(q0)}"
+            f"(every movable joint: {', '.join(movable)}), got {len(q0)}",
+            key="q0",
         )
     if not all(math.isfinite(v) for v in q0):
-        raise ValueError(f"q0 must be finite, got {list(q0)}")
+        raise ModelError(f"q0 must be finite, got {list(q0)}", key="q0")
     return {**locked, **{j: float(v) for j, v in given.items()}}, locked
 
 
-def _load(
-    client: BulletClient, xml: str, base_dir: Path, locked: dict[str, float]
-) -> tuple[int, str]:
-    """Load the URDF into Bullet (see :mod:`sim_bridge.urdf`): the body and the XML loaded;
-    one warning names the meshes replaced by primitives."""
-    text, replaced = bullet_urdf(xml, base_dir, locked)
+def _load(client: BulletClient, xml: str, base_dir: Path, locked: dict[str, float]) -> int:
+    """Load the URDF into Bullet (see :mod:`sim_bridge.urdf`) and return the body; one warning
+    names the meshes replaced by primitives, one each moving link whose inertia was repaired."""
+    text, replaced, repaired = bullet_urdf(xml, base_dir, locked)
     if replaced:
         warnings.warn(
             f"URDF meshes not found or not loadable, replaced by primitives: {', '.join(replaced)}",
+            stacklevel=3,
+        )
+    for link, moments in repaired.items():
+        warnings.warn(
+            f"link {link}: URDF inertia is not physically possible (Bullet zeroes it); using "
+            f"principal moments {moments.tolist()} kg m² about its principal axes",
             stacklevel=3,
         )
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "robot.urdf"
         path.write_text(text)
         try:
-            body = client.loadURDF(
+            return client.loadURDF(
                 str(path), useFixedBase=True, flags=pybullet.URDF_USE_INERTIA_FROM_FILE
             )
         except pybullet.error as exc:
-            raise ModelError(f"PyBullet cannot load the URDF: {exc}") from None
-    return body, text
+            raise ModelError(f"PyBullet cannot load the URDF: {exc}", key="urdf") from None

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import shutil
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +17,7 @@ from vtrack_ros.core.description import (
     resolve_uri,
     shipped_robots,
 )
+from vtrack_ros.core.robot import RobotModel
 from vtrack_ros.paths import config_path
 
 ARM = config_path("arm3dof.urdf")
@@ -265,3 +267,143 @@ def test_limit_excess_names_the_joints_that_left_their_range():
     assert excess.keys() == {"panda_joint4", "panda_joint6"}
     assert excess["panda_joint4"] == pytest.approx(0.2)
     assert excess["panda_joint6"] == pytest.approx(0.05)
+
+
+# ------------------------------------------------------- URDFs as people have them (issue 22)
+def edit_urdf(xml: str, *, tip_first: bool = False, add: str = "", **types: str) -> str:
+    """arm3dof's URDF changed as published URDFs are: joints listed tip first (as SO-101's),
+    joint types changed (``joint1="continuous"``: position limits dropped), elements added."""
+    root = ET.fromstring(xml)
+    joints = root.findall("joint")
+    for joint in joints:
+        if joint.get("name") in types:
+            joint.set("type", types[joint.get("name")])
+            if types[joint.get("name")] == "continuous":
+                for key in ("lower", "upper"):
+                    joint.find("limit").attrib.pop(key)
+    if tip_first:
+        for joint in joints:
+            root.remove(joint)
+        for joint in reversed(joints):
+            root.append(joint)
+    for element in ET.fromstring(f"<robot>{add}</robot>"):
+        root.append(element)
+    return ET.tostring(root, encoding="unicode")
+
+
+def inertial(ixx: float, iyy: float, izz: float, ixy: float = 0.0, ixz: float = 0.0,
+             iyz: float = 0.0, mass: float = 0.1) -> str:  # fmt: skip
+    return (
+        f'<inertial><mass value="{mass}"/><inertia ixx="{ixx}" iyy="{iyy}" izz="{izz}" '
+        f'ixy="{ixy}" ixz="{ixz}" iyz="{iyz}"/></inertial>'
+    )
+
+
+def joint(name: str, kind: str, parent: str, child: str, extra: str = "") -> str:
+    limit = '<limit lower="0" upper="0.04" effort="10" velocity="1"/>' if kind != "fixed" else ""
+    return (
+        f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
+        f'<origin xyz="0 0.05 0" rpy="0 0 0"/><axis xyz="0 1 0"/>{limit}{extra}</joint>'
+    )
+
+
+# TIAGo's base_antenna_left_link: not positive definite (principal moments -3.5e-8, 3.4e-8,
+# 9.1e-8 kg m²); Bullet zeroes it
+BAD_INERTIA = inertial(2.371e-8, 2.833e-8, 3.849e-8, 6.119e-8, 1.179e-8, 7.74e-9, mass=1e-6)
+STILL_LINK = f'<link name="antenna">{BAD_INERTIA}</link>' + joint(
+    "antenna_joint", "fixed", "base_link", "antenna"
+)
+LOCKED_BRANCH = f'<link name="head">{BAD_INERTIA}</link>' + joint(
+    "head_joint", "revolute", "base_link", "head"
+)
+MIMIC_FINGERS = (
+    f'<link name="finger1">{inertial(1e-5, 1e-5, 1e-5)}</link>'
+    f'<link name="finger2">{inertial(1e-5, 1e-5, 1e-5)}</link>'
+    + joint("finger1_joint", "prismatic", "link3", "finger1")
+    + joint("finger2_joint", "prismatic", "link3", "finger2", '<mimic joint="finger1_joint"/>')
+)
+CHAIN = ["joint1", "joint2", "joint3"]
+# URDFs as published, each a variant of arm3dof's that the tools must accept alike:
+# (edit_urdf arguments, joints of the YAML or None)
+USABLE = {
+    "tip first": ({"tip_first": True}, None),
+    "tip first, joints given": ({"tip_first": True}, CHAIN),
+    "continuous joints": ({"joint1": "continuous", "joint3": "continuous"}, None),
+    "link fixed to the base": ({"add": STILL_LINK}, None),
+    "locked branch": ({"add": LOCKED_BRANCH}, CHAIN),
+    "mimic fingers locked": ({"add": MIMIC_FINGERS, "tip_first": True}, CHAIN),
+}
+# ... and those they must refuse alike, with what the one line names
+REFUSED = {
+    "joints out of order": ({"tip_first": True}, ["joint3", "joint1", "joint2"], "root to tip"),
+    "mimic joint controlled": (
+        {"add": MIMIC_FINGERS},
+        [*CHAIN, "finger2_joint"],
+        "'finger2_joint' mimics 'finger1_joint'",
+    ),
+    "floating joint controlled": ({"joint2": "floating"}, CHAIN, "joint 'joint2' (JointModelFr"),
+}
+
+
+def variant_yaml(tmp_path: Path, name: str, edits: dict, joints: list | None, **changes) -> Path:
+    """A robot YAML of arm3dof's URDF changed by ``edits`` (written beside it)."""
+    urdf = tmp_path / f"{name.replace(' ', '_').replace(',', '')}.urdf"
+    urdf.write_text(edit_urdf(ARM.read_text(), **edits))
+    return write_yaml(
+        tmp_path, arm_yaml(urdf=str(urdf), joints=joints, **changes), f"{urdf.stem}.yaml"
+    )
+
+
+def test_joints_q0_and_model_follow_the_chain_whatever_the_file_order(tmp_path):
+    """SO-101's URDF lists its joints tip first: joints, q0 and the model's vectors are root to
+    tip all the same, and the camera pose at q0 is the file-ordered arm's."""
+    reference = load_description(write_yaml(tmp_path, arm_yaml(), "reference.yaml"))
+    for joints in (None, CHAIN):
+        d = load_description(variant_yaml(tmp_path, "tip", {"tip_first": True}, joints))
+        assert d.joints == tuple(CHAIN) == tuple(d.robot_model().joint_names)
+        np.testing.assert_allclose(d.camera_pose(), reference.camera_pose(), atol=1e-12)
+
+
+def test_errors_and_limit_excess_name_the_joint_of_the_number(tmp_path):
+    """Tip first, joint3's limits [-2.4, 2.4], joint1's [-2.8, 2.8]: a number is blamed on its
+    own joint."""
+    edits = {"tip_first": True}
+    with pytest.raises(DescriptionError, match=r"q0: joint3 = 2.5 is outside its limits \[-2.4"):
+        load_description(variant_yaml(tmp_path, "tip", edits, CHAIN, q0=[0.0, 0.0, 2.5]))
+    d = load_description(variant_yaml(tmp_path, "tip", edits, CHAIN))
+    q = np.tile(d.q0, (2, 1))
+    q[1, 0] = 2.9  # joint1, 0.1 rad beyond its upper limit
+    assert d.limit_excess(q) == {"joint1": pytest.approx(0.1)}
+
+
+def test_continuous_joints_are_angles_without_limits(tmp_path):
+    """A continuous joint is one angle (nq = nv = 1) with no position limit: q0 = 4 rad loads,
+    the model is arm3dof's (kinematics, mass matrix) at that angle."""
+    path = variant_yaml(tmp_path, "cont", {"joint1": "continuous"}, None, q0=[4.0, 0.1, 0.2])
+    d = load_description(path)
+    model = d.robot_model()
+    assert model.n == model.model.nq == 3
+    assert model.model.lowerPositionLimit[0] == -np.inf
+    assert d.limit_excess(np.array([[40.0, 0.1, 0.2]])) == {}
+    revolute = RobotModel.from_urdf(ARM, "camera_optical_frame")
+    q = np.array([4.0, 0.1, 0.2])
+    np.testing.assert_allclose(model.kinematics(q)[0], revolute.kinematics(q)[0], atol=1e-12)
+    np.testing.assert_allclose(model.mass_matrix(q), revolute.mass_matrix(q), atol=1e-12)
+    assert model.effort_limit[0] == 1.0  # the continuous joint's <limit effort> is kept
+
+
+@pytest.mark.parametrize("name", USABLE)
+def test_published_urdf_variants_load(tmp_path, name):
+    edits, joints = USABLE[name]
+    d = load_description(variant_yaml(tmp_path, name, edits, joints))
+    assert d.joints == tuple(CHAIN)
+
+
+@pytest.mark.parametrize("name", REFUSED)
+def test_unusable_urdf_variants_are_refused_in_one_line(tmp_path, name):
+    edits, joints, named = REFUSED[name]
+    path = variant_yaml(tmp_path, name, edits, joints, q0=[0.0] * len(joints))
+    with pytest.raises(DescriptionError) as err:
+        load_description(path)
+    text = str(err.value)
+    assert named in text and str(path) in text and "\n" not in text, text

@@ -3,18 +3,29 @@
 from __future__ import annotations
 
 import warnings
+import xml.etree.ElementTree as ET
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 import pytest
+import yaml
+from test_description import BAD_INERTIA, REFUSED, USABLE, edit_urdf, variant_yaml
 
+from sim_bridge.params import PARAMS as BRIDGE_PARAMS
+from sim_bridge.params import make_world, world_config
 from sim_bridge.render import DiscRenderer, encode, gl_projection, sphere_coverage
 from sim_bridge.world import ImageOptions, World, WorldConfig
 from vtrack_ros.core.camera import Camera
 from vtrack_ros.core.description import load_description
 from vtrack_ros.core.robot import ModelError, RobotModel
 from vtrack_ros.core.trajectories import TrajectorySpec, make_trajectory
+from vtrack_ros.demo import robot_parameters
+from vtrack_ros.nodes.controller_params import PARAMS as CONTROLLER_PARAMS
+from vtrack_ros.nodes.controller_params import load_robot
+from vtrack_ros.nodes.params import ParameterError
+from vtrack_ros.paths import config_path
 
 pytestmark = pytest.mark.filterwarnings("ignore:link link1. URDF inertia")
 
@@ -330,13 +341,80 @@ def test_locked_joints_at_given_initial_positions():
         assert world.state()[0].shape == (6,)
 
 
-def test_joint_order_is_the_given_one():
-    """joints in another order than the URDF's: state and torques follow that order."""
-    with World(WorldConfig(joints=("joint3", "joint1", "joint2"), q0=(0.2, 0.05, 0.1))) as world:
+def test_joint_order_is_the_chains_whatever_the_file_order(tmp_path):
+    """A URDF listing its joints tip first (as SO-101's): joint states, torques and q0 are root
+    to tip; joints listed in another order are refused."""
+    path = tmp_path / "tip_first.urdf"
+    path.write_text(edit_urdf(config_path("arm3dof.urdf").read_text(), tip_first=True))
+    with World(WorldConfig(urdf=str(path), q0=(0.05, 0.1, 0.2))) as world:
+        assert world.joint_names == ["joint1", "joint2", "joint3"]
         q, _, _ = world.state()
-        np.testing.assert_allclose(q, [0.2, 0.05, 0.1])
-        tau = world.step(np.array([5.0, 0.0, 0.0]), 0.01)  # joint3 limit 1 N m
-        np.testing.assert_allclose(tau, [1.0, 0.0, 0.0])
+        np.testing.assert_allclose(q, [0.05, 0.1, 0.2])
+        model = RobotModel.from_urdf(config_path("arm3dof.urdf"), "camera_optical_frame")
+        np.testing.assert_allclose(world.camera_pose(), model.kinematics(q)[0], atol=1e-12)
+        tau = world.step(np.array([0.0, 5.0, 5.0]), 0.01)  # effort limits 1, 2, 1 N m
+        np.testing.assert_allclose(tau, [0.0, 2.0, 1.0])
+    with pytest.raises(ModelError, match=r"root to tip: \['joint1', 'joint2', 'joint3'\]"):
+        World(WorldConfig(joints=("joint3", "joint1", "joint2"), q0=(0.2, 0.05, 0.1)))
+
+
+BRIDGE = {p.name: p.default for p in BRIDGE_PARAMS}
+CONTROLLER = {p.name: p.default for p in CONTROLLER_PARAMS}
+
+
+@pytest.mark.parametrize("name", [*USABLE, "moving link with an impossible inertia"])
+def test_simulate_and_demo_accept_the_same_descriptions(tmp_path, name):
+    """What load_description accepts (vtrack simulate), the demo's bridge and controller take
+    as their parameters (robot_parameters): the same joints, start pose and camera pose, a
+    physics step that stays finite; a link that does not move never warns."""
+    edits, joints = USABLE.get(name, ({"add": ""}, None))
+    path = variant_yaml(tmp_path, name, edits, joints)
+    if name not in USABLE:  # link3 (it moves): TIAGo's antenna inertia
+        urdf = Path(yaml.safe_load(path.read_text())["urdf"])
+        root = ET.fromstring(urdf.read_text())
+        link3 = next(link for link in root.findall("link") if link.get("name") == "link3")
+        link3.remove(link3.find("inertial"))
+        link3.append(ET.fromstring(BAD_INERTIA))
+        urdf.write_text(ET.tostring(root, encoding="unicode"))
+    d = load_description(path)
+    parameters = robot_parameters(d)
+    controller = load_robot(CONTROLLER | parameters["controller"])
+    p = BRIDGE | parameters["sim_bridge"]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        world = make_world(p, world_config(p))
+    inertia = [str(w.message) for w in caught if "URDF inertia" in str(w.message)]
+    with world:
+        assert world.joint_names == list(d.joints) == controller.joint_names
+        q, _, _ = world.state()
+        np.testing.assert_allclose(q, d.q0)
+        np.testing.assert_allclose(world.camera_pose(), d.camera_pose(), atol=1e-12)
+        for _ in range(10):
+            world.step(controller.gravity(world.state()[0]), 0.01)
+        assert np.all(np.isfinite(world.state()[0]))
+    if name in USABLE:
+        assert inertia == []
+    else:
+        assert len(inertia) == 1 and inertia[0].startswith("link link3: URDF inertia")
+
+
+@pytest.mark.parametrize("name", REFUSED)
+def test_simulate_and_demo_refuse_the_same_descriptions(tmp_path, name):
+    """The bridge given what a refused description says (its URDF, joints, q0) refuses too,
+    naming the parameter and the joint."""
+    edits, joints, named = REFUSED[name]
+    data = yaml.safe_load(
+        variant_yaml(tmp_path, name, edits, joints, q0=[0.0] * len(joints)).read_text()
+    )
+    p = BRIDGE | {
+        "urdf": data["urdf"],
+        "camera_link": data["camera_link"],
+        "joints": data["joints"] or [],
+        "initial_positions": data["q0"],
+    }
+    with pytest.raises(ParameterError) as err:
+        make_world(p, world_config(p))
+    assert str(err.value).startswith("parameter 'joints'") and named in str(err.value)
 
 
 def test_a_missing_or_broken_mesh_gives_one_warning_and_still_loads(tmp_path):

@@ -6,14 +6,16 @@ A robot is a small YAML file (``config/robots/NAME.yaml``, issue 11)::
     joints: [...]          # optional: every non-fixed joint on the chain root -> camera_link
     camera_link: tool0     # the link the camera is mounted on
     hand_eye: [16 numbers] # optional, row-major: the optical frame in camera_link (identity)
-    q0: [...]              # start pose, one angle per controlled joint [rad]
+    q0: [...]              # start pose, one angle per controlled joint, root to tip [rad]
     target_center: [x, y, z]         # optional: on the optical axis at nominal_depth at q0
     target_plane: [6 numbers]        # optional: the camera's x and y axes at q0
 
 ``urdf`` is an absolute path, a path relative to the YAML file, a ``file://`` URI or a
-``package://PKG/...`` URI. Joints of the URDF that are not controlled are locked at 0 (clipped
-into their limits, as :meth:`RobotModel.from_urdf` does). The optical frame follows the ROS
-convention (+z forward, +x right, +y down).
+``package://PKG/...`` URI. One joint order holds for ``joints``, ``q0`` and every joint vector:
+the chain's, root to tip (:func:`~vtrack_ros.core.robot.urdf_joints`), whatever the order of
+the URDF file; ``joints`` must list them so. Joints of the URDF that are not controlled are
+locked at 0 (clipped into their limits, as :meth:`RobotModel.from_urdf` does). The optical
+frame follows the ROS convention (+z forward, +x right, +y down).
 
 URIs (the URDF's own and its meshes') resolve as ROS users have them: ``package://PKG/rest``
 through ``AMENT_PREFIX_PATH`` (``PREFIX/share/PKG``), ``ROS_PACKAGE_PATH`` (``DIR/PKG`` or
@@ -38,7 +40,7 @@ import numpy as np
 import yaml
 
 from vtrack_ros.core.camera import PAPER_INTRINSICS, PAPER_RESOLUTION, Camera, hand_eye_pose
-from vtrack_ros.core.robot import ModelError, RobotModel
+from vtrack_ros.core.robot import ModelError, RobotModel, urdf_joints
 from vtrack_ros.core.trajectories import TrajectorySpec
 from vtrack_ros.paths import share_dir
 
@@ -111,7 +113,7 @@ class RobotDescription:
     name: str
     urdf_path: Path  # the resolved URDF file
     urdf_xml: str
-    joints: tuple[str, ...]  # controlled joints, in the URDF's (= the model's) order
+    joints: tuple[str, ...]  # controlled joints, the chain's order root to tip (the model's)
     camera_link: str
     hand_eye: np.ndarray  # (4, 4) optical frame in camera_link
     q0: np.ndarray  # (n,) [rad] start pose of the controlled joints
@@ -213,12 +215,14 @@ def read_urdf(uri: str, base_dir: Path | None = None) -> tuple[Path, str, ET.Ele
     raises DescriptionError with one line saying why it cannot be had."""
     urdf_path = resolve_uri(uri, base_dir)
     if urdf_path is None:
-        raise DescriptionError(f"urdf {uri!r} not found{_searched(uri)}")
+        raise DescriptionError(f"urdf {uri!r} not found{_searched(uri)}", key="urdf")
     try:
         xml = urdf_path.read_text()
         return urdf_path, xml, ET.fromstring(xml)
     except (OSError, ET.ParseError, UnicodeDecodeError) as exc:
-        raise DescriptionError(f"urdf {urdf_path}: cannot read: {_first_line(exc)}") from None
+        raise DescriptionError(
+            f"urdf {urdf_path}: cannot read: {_first_line(exc)}", key="urdf"
+        ) from None
 
 
 def _build(path: Path, data: dict[str, Any], nominal_depth: float) -> RobotDescription:
@@ -232,20 +236,16 @@ def _build(path: Path, data: dict[str, Any], nominal_depth: float) -> RobotDescr
         raise DescriptionError(
             f"camera_link {camera_link!r} is not a link of {urdf_path.name}; links: {links}"
         )
-    movable = [j.get("name") for j in root.findall("joint") if j.get("type") in MOVABLE]
     if "joints" in data and data["joints"] is not None:
-        joints = [str(j) for j in _list(data, "joints")]
-        for j in joints:
-            if j not in movable:
-                raise DescriptionError(f"joints: {j!r} is not a movable joint; joints: {movable}")
-        if len(set(joints)) != len(joints):
-            raise DescriptionError(f"joints: a joint is named twice in {joints}")
-        joints = [j for j in movable if j in joints]  # the model's order
+        joints = chain_order([str(j) for j in _list(data, "joints")], urdf_joints(xml))
     else:
         joints = chain_joints(root, camera_link)
         if not joints:
-            raise DescriptionError(f"no movable joint between the root and {camera_link!r}")
+            raise DescriptionError(
+                f"no movable joint between the root and {camera_link!r}", key="camera_link"
+            )
     model = RobotModel.from_urdf(xml, camera_link, joints)
+    joints = model.joint_names
     q0 = np.asarray(_list(data, "q0"), dtype=float)
     if q0.shape != (model.n,):
         raise DescriptionError(f"q0 needs {model.n} numbers (joints {joints}), got {q0.size}")
@@ -254,7 +254,9 @@ def _build(path: Path, data: dict[str, Any], nominal_depth: float) -> RobotDescr
     lower, upper = model.model.lowerPositionLimit, model.model.upperPositionLimit
     for j, qj, lo, hi in zip(joints, q0, lower, upper, strict=True):
         if not lo <= qj <= hi:
-            raise DescriptionError(f"q0: {j} = {qj:g} is outside its limits [{lo:g}, {hi:g}]")
+            raise DescriptionError(
+                f"q0: {j} = {qj:g} is outside its limits [{lo:g}, {hi:g}]", key="q0"
+            )
     hand_eye = np.eye(4)
     if data.get("hand_eye") is not None:
         values = np.asarray(_list(data, "hand_eye"), dtype=float)
@@ -313,6 +315,27 @@ def _vector(data: dict[str, Any], key: str, size: int) -> np.ndarray:
     return values
 
 
+def chain_order(joints: list[str], movable: list[str]) -> list[str]:
+    """``joints`` checked against the URDF's ``movable`` joints (:func:`urdf_joints`, root to
+    tip): each a movable joint, named once, in that order (the order of q0 and of every joint
+    vector); raises DescriptionError saying which joint and what to do."""
+    for j in joints:
+        if j not in movable:
+            raise DescriptionError(
+                f"joints: {j!r} is not a movable joint; joints: {movable}", key="joints"
+            )
+    if len(set(joints)) != len(joints):
+        raise DescriptionError(f"joints: a joint is named twice in {joints}", key="joints")
+    chain = [j for j in movable if j in joints]
+    if joints != chain:
+        raise DescriptionError(
+            f"joints: list them in the chain's order, root to tip: {chain} (q0 and every joint "
+            "vector follow that order)",
+            key="joints",
+        )
+    return joints
+
+
 def chain_joints(root: ET.Element, link: str) -> list[str]:
     """The movable joints on the URDF's chain from its root link to ``link``, root first."""
     parent_joint = {j.find("child").get("link"): j for j in root.findall("joint")}
@@ -336,5 +359,6 @@ def locked_positions(root: ET.Element, controlled: Sequence[str]) -> dict[str, f
         limit = joint.find("limit")
         lo = float(limit.get("lower", -math.inf)) if limit is not None else -math.inf
         hi = float(limit.get("upper", math.inf)) if limit is not None else math.inf
-        out[joint.get("name")] = float(np.clip(0.0, lo, hi)) if lo <= hi else 0.0
+        free = joint.get("type") == "continuous" or not lo <= hi
+        out[joint.get("name")] = 0.0 if free else float(np.clip(0.0, lo, hi))
     return out

@@ -1,6 +1,8 @@
 """Robot model from a URDF (pinocchio): kinematics, dynamics, parameters φ, regressor F (9)-(11).
 
-Joint vectors are in the model's joint order (``RobotModel.joint_names``); nodes map by name.
+Joint vectors are in the model's joint order (``RobotModel.joint_names``, :func:`urdf_joints`:
+each chain root to tip, whatever the order of the URDF file); nodes map by name. A
+``continuous`` joint is a revolute joint without position limits (q its angle).
 The dynamic parameters φ are, in this order:
   10 per body (pinocchio's ``Inertia.toDynamicParameters``: m, m·c (3), inertia about the body
   origin Ixx Ixy Iyy Ixz Iyz Izz), then the motor armature (reflected rotor inertia) per joint,
@@ -43,7 +45,12 @@ COULOMB_EPS = 0.02
 
 
 class ModelError(ValueError):
-    """A URDF or model option that cannot be used; the message names the problem."""
+    """A URDF or model option that cannot be used; the message names the problem, ``key`` the
+    input it is about (``urdf``, ``joints``, ``camera_link``, ``q0``; "" when none is)."""
+
+    def __init__(self, message: str, key: str = "") -> None:
+        super().__init__(message)
+        self.key = key
 
 
 def _urdf_text(urdf: str | Path) -> str:
@@ -52,7 +59,7 @@ def _urdf_text(urdf: str | Path) -> str:
         return text
     path = Path(text)
     if not path.is_file():
-        raise ModelError(f"URDF file {path} not found")
+        raise ModelError(f"URDF file {path} not found", key="urdf")
     return path.read_text()
 
 
@@ -72,6 +79,47 @@ def _transmission_armature(xml: str, joint_names: list[str]) -> np.ndarray:
     return armature
 
 
+def _pinocchio_model(xml: str) -> tuple[pin.Model, dict[str, str]]:
+    """pinocchio's model of a URDF, and its mimic joints {joint: the joint it mimics}.
+
+    A ``continuous`` joint is read as a revolute joint without position limits (±inf), so q is
+    its angle as for Bullet and in joint states (pinocchio's own continuous joint has
+    q = (cos, sin), nq = 2 ≠ nv = 1). Mimic joints are built as independent joints.
+    """
+    try:
+        root = ET.fromstring(xml)
+    except ET.ParseError as exc:
+        raise ModelError(f"cannot parse URDF: {exc}", key="urdf") from None
+    continuous, mimic = [], {}
+    for joint in root.findall("joint"):
+        if joint.find("mimic") is not None:
+            mimic[joint.get("name")] = joint.find("mimic").get("joint")
+        if joint.get("type") == "continuous":
+            joint.set("type", "revolute")
+            limit = joint.find("limit")
+            if limit is None:
+                limit = ET.SubElement(joint, "limit", effort="0", velocity="0")
+            limit.set("lower", "0")
+            limit.set("upper", "0")
+            continuous.append(joint.get("name"))
+    try:
+        model = pin.buildModelFromXML(ET.tostring(root, encoding="unicode") if continuous else xml)
+    except (RuntimeError, ValueError) as exc:
+        raise ModelError(f"cannot parse URDF: {exc}", key="urdf") from None
+    lower, upper = model.lowerPositionLimit.copy(), model.upperPositionLimit.copy()
+    for name in continuous:
+        index = model.joints[model.getJointId(name)].idx_q
+        lower[index], upper[index] = -np.inf, np.inf
+    model.lowerPositionLimit, model.upperPositionLimit = lower, upper
+    return model, mimic
+
+
+def urdf_joints(urdf: str | Path) -> list[str]:
+    """The URDF's movable joints in pinocchio's order, the order of every joint vector:
+    depth first from the root link, so each chain root to tip (whatever the file's order)."""
+    return list(_pinocchio_model(_urdf_text(urdf))[0].names)[1:]
+
+
 @dataclass
 class RobotModel:
     """A pinocchio model with the frame the camera is mounted on.
@@ -88,18 +136,28 @@ class RobotModel:
     def __post_init__(self) -> None:
         if not self.model.existFrame(self.frame):
             frames = [f.name for f in self.model.frames]
-            raise ModelError(f"frame {self.frame!r} is not in the URDF; frames: {frames}")
+            raise ModelError(
+                f"frame {self.frame!r} is not in the URDF; frames: {frames}", key="camera_link"
+            )
         self.frame_id = self.model.getFrameId(self.frame)
         self.data = self.model.createData()
         self._kinematics: tuple[bytes, np.ndarray, np.ndarray] | None = None  # q, T_e, J
         self._joint_names = tuple(self.model.names)[1:]
         self.n = self.model.nv
-        if self.model.nq != self.model.nv:
-            raise ModelError("only revolute and prismatic joints are supported")
+        odd = [j for j in self.model.joints[1:] if j.nq != j.nv]
+        if odd:
+            raise ModelError(
+                f"joint {self.model.names[odd[0].id]!r} ({odd[0].shortname()}): only revolute, "
+                "continuous and prismatic joints can be controlled; leave it out of the joints, "
+                "it is then locked",
+                key="joints",
+            )
         src = np.zeros(self.n) if self.coulomb is None else self.coulomb
         self.coulomb = np.asarray(src, dtype=float).copy()
         if self.coulomb.shape != (self.n,):
-            raise ModelError(f"coulomb: expected {self.n} values, got {self.coulomb.size}")
+            raise ModelError(
+                f"coulomb: expected {self.n} values, got {self.coulomb.size}", key="coulomb"
+            )
 
     @classmethod
     def from_urdf(
@@ -118,15 +176,23 @@ class RobotModel:
         (a Panda's fingers: closed).
         """
         xml = _urdf_text(urdf)
-        try:
-            model = pin.buildModelFromXML(xml)
-        except (RuntimeError, ValueError) as exc:
-            raise ModelError(f"cannot parse URDF: {exc}") from None
+        model, mimic = _pinocchio_model(xml)
+        names = list(model.names)[1:]
         if joints is not None:
-            names = list(model.names)[1:]
             unknown = [j for j in joints if j not in names]
             if unknown:
-                raise ModelError(f"joint {unknown[0]!r} is not in the URDF; joints: {names}")
+                raise ModelError(
+                    f"joint {unknown[0]!r} is not in the URDF; joints: {names}", key="joints"
+                )
+        controlled = names if joints is None else joints
+        for follower, leader in mimic.items():
+            if follower in controlled or leader in controlled:
+                raise ModelError(
+                    f"joint {follower!r} mimics {leader!r} (URDF <mimic>), which a controlled "
+                    "joint cannot: leave both out of the joints, they are then locked",
+                    key="joints",
+                )
+        if joints is not None:
             lock = [model.getJointId(j) for j in names if j not in joints]
             if lock:
                 q_lock = np.clip(
@@ -134,7 +200,9 @@ class RobotModel:
                 )
                 for name, value in (locked or {}).items():
                     if name not in names or name in joints:
-                        raise ModelError(f"locked joint {name!r} is not a locked joint of the URDF")
+                        raise ModelError(
+                            f"locked joint {name!r} is not a locked joint of the URDF", key="q0"
+                        )
                     q_lock[model.joints[model.getJointId(name)].idx_q] = value
                 model = pin.buildReducedModel(model, lock, q_lock)
         names = list(model.names)[1:]
