@@ -30,8 +30,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from vtrack_ros.core.baselines import make_controller  # noqa: E402
 from vtrack_ros.core.camera import Camera  # noqa: E402
-from vtrack_ros.core.controller import TrackingController  # noqa: E402
 from vtrack_ros.core.estimators import FeatureRates  # noqa: E402
 from vtrack_ros.core.gains import CONTROLLER_TYPES, ControllerOptions, Gains  # noqa: E402
 from vtrack_ros.core.robot import RobotModel  # noqa: E402
@@ -69,7 +69,7 @@ def bench_core(name: str, controller_type: str, steps: int) -> tuple[np.ndarray,
     q0 = np.array(q0)
     T0, _ = robot.kinematics(q0)
     centre = (T0 @ np.array([0.0, 0.0, 0.45, 1.0]))[:3]  # 0.45 m in front of the camera
-    controller = TrackingController(
+    controller = make_controller(
         robot, camera, Gains(), ControllerOptions(controller_type, robot.effort_limit)
     )
     rates = FeatureRates()

@@ -37,6 +37,7 @@ from results import load_average, machine, write_section
 
 from vtrack_ros import simulate
 from vtrack_ros.analysis.metrics import DIVERGE_BOUND_PX, DIVERGE_END_PX
+from vtrack_ros.core.baselines import make_controller
 from vtrack_ros.core.controller import TrackingController
 from vtrack_ros.core.description import load_description
 from vtrack_ros.paths import config_path
@@ -152,15 +153,16 @@ COLUMNS: list[tuple[str, dict]] = [
 
 
 def inertial_only(names: list[str]):
-    """A TrackingController factory for :func:`simulate.run` whose φ̂(0) keeps only the 10
-    inertial parameters per link of the φ̂(0) run gives it (armature, friction and whatever
-    else the model adds after them set to 0). Those entries still adapt by (33), from the
+    """A controller factory (as :func:`~vtrack_ros.core.baselines.make_controller`) for
+    :func:`simulate.run` whose φ̂(0) keeps only the 10 inertial parameters per link of the
+    φ̂(0) run gives it (armature, friction and whatever else the model adds after them set to
+    0). Those entries still adapt by (33), from the
     floor of their kind (:func:`~vtrack_ros.core.controller.parameter_scales`)."""
     keep = np.array([not n.endswith((".armature", ".friction", ".coulomb")) for n in names])
 
     def make(robot, camera, gains, options=None, phi0=None, **kw) -> TrackingController:
         phi0 = robot.phi if phi0 is None else np.asarray(phi0, dtype=float)
-        return TrackingController(robot, camera, gains, options, phi0=phi0 * keep, **kw)
+        return make_controller(robot, camera, gains, options, phi0=phi0 * keep, **kw)
 
     return make
 
@@ -188,7 +190,7 @@ def one(job: tuple[str, Departure, str, dict, float]) -> dict:
     t0 = time.perf_counter()
     if row.inertial_only:
         names = load_description(robot).robot_model().phi_names
-        with mock.patch.object(simulate, "TrackingController", inertial_only(names)):
+        with mock.patch.object(simulate, "make_controller", inertial_only(names)):
             res = simulate.run(settings, gains)
     else:
         res = simulate.run(settings, gains)

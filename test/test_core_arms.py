@@ -18,6 +18,7 @@ import pytest
 
 from vtrack_ros import simulate
 from vtrack_ros.core import jacobians as jac
+from vtrack_ros.core.baselines import make_controller
 from vtrack_ros.core.camera import Camera
 from vtrack_ros.core.controller import MAX_ELAPSED, TrackingController, initial_x_hat
 from vtrack_ros.core.estimators import FeatureRates
@@ -107,7 +108,7 @@ def track(
     duration: float = 4.0,
 ) -> Run:
     """Closed loop as `vtrack simulate` runs it (exact, immediate features)."""
-    controller = TrackingController(
+    controller = make_controller(
         robot,
         camera,
         gains,

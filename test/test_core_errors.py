@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
-from vtrack_ros.core.baselines import KinematicIBVS, NoAdaptation, NoObserver
+from vtrack_ros.core.baselines import LAWS, KinematicIBVS, NoAdaptation, NoObserver, make_controller
 from vtrack_ros.core.camera import Camera
 from vtrack_ros.core.controller import TrackingController
 from vtrack_ros.core.gains import CONTROLLER_TYPES, ControllerOptions, GainError, Gains
@@ -91,15 +95,39 @@ def test_torque_stays_within_limits_and_finite():
 
 
 def test_each_controller_type_is_its_own_law_class():
-    """TrackingController(..., ControllerOptions(kind)) gives the class of that law; the
+    """make_controller(..., ControllerOptions(kind)) gives the class of that law; the
     ablations switch one part off, the paper's law runs both."""
     TC = TrackingController
     r = robot()
-    made = {k: TC(r, Camera.paper(), Gains(), ControllerOptions(k)) for k in CONTROLLER_TYPES}
+    made = {k: make_controller(r, Camera.paper(), Gains(), ControllerOptions(k))
+            for k in CONTROLLER_TYPES}  # fmt: skip
     assert type(made["paper"]) is TC and made["paper"].adapts and made["paper"].observes
     assert type(made["no_adaptation"]) is NoAdaptation and not made["no_adaptation"].adapts
     assert type(made["no_observer"]) is NoObserver and not made["no_observer"].observes
     assert type(made["kinematic_ibvs"]) is KinematicIBVS
-    assert (
-        type(TC(r, Camera.paper(), Gains(), options=ControllerOptions("no_observer"))) is NoObserver
+    assert type(make_controller(r, Camera.paper(), Gains())) is TC  # default: the paper's
+    assert all(made[k].options.controller_type == k for k in CONTROLLER_TYPES)
+
+
+def test_a_law_class_refuses_the_options_of_another_law():
+    """A law class built directly with another law's controller_type would run the wrong law
+    under that name: refused, naming the factory."""
+    with pytest.raises(ValueError, match=r"'kinematic_ibvs' given to the 'paper' law.*make_con"):
+        TrackingController(robot(), Camera.paper(), Gains(), ControllerOptions("kinematic_ibvs"))
+    with pytest.raises(ValueError, match="'paper' given to the 'no_observer' law"):
+        NoObserver(robot(), Camera.paper(), Gains(), ControllerOptions("paper"))
+    assert NoAdaptation(robot(), Camera.paper(), Gains()).options.controller_type == (
+        "no_adaptation"
     )
+
+
+def test_the_laws_are_every_controller_type_and_the_core_does_not_import_them():
+    """One law per controller_type; core.controller stands alone (no import circle with the
+    baselines that subclass it)."""
+    assert sorted(LAWS) == sorted(CONTROLLER_TYPES)
+    code = (
+        "import sys, vtrack_ros.core.controller\nprint('vtrack_ros.core.baselines' in sys.modules)"
+    )
+    root = Path(__file__).resolve().parent.parent
+    out = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True)
+    assert out.stdout.strip() == "False"

@@ -27,8 +27,9 @@ import numpy as np
 import yaml
 
 from vtrack_ros.analysis.metrics import summarize
+from vtrack_ros.core.baselines import make_controller
 from vtrack_ros.core.camera import Camera
-from vtrack_ros.core.controller import TrackingController, initial_x_hat
+from vtrack_ros.core.controller import initial_x_hat
 from vtrack_ros.core.description import load_description
 from vtrack_ros.core.estimators import FeatureRates
 from vtrack_ros.core.gains import CONTROLLER_TYPES, ControllerOptions, Gains
@@ -184,7 +185,7 @@ def run(settings: SimSettings, gains: Gains, camera: Camera | None = None) -> Si
     model = robot.robot_model()  # the controller's
     plant_model = _plant_model(s, model, robot.camera_link)
     camera = camera or robot.camera()
-    controller = TrackingController(
+    controller = make_controller(
         model,
         camera,
         gains,

@@ -1,11 +1,10 @@
-"""The baselines beside the paper's law, each a small subclass behind the same ``step``.
+"""The baselines beside the paper's law, each a small subclass behind the same ``step``, and
+:func:`make_controller`, which builds the law a ``controller_type`` names.
 
 - :class:`NoAdaptation`: φ̂ frozen at φ̂(0) (the observer runs);
 - :class:`NoObserver`: x̂ frozen at its initial value (the adaptation runs);
 - :class:`KinematicIBVS`: classic joint-velocity IBVS q̇_d = −λ Ĵ⁺ Δy with Ĵ = D̂/ẑ of the
   frozen x̂, tracked by a computed-torque velocity loop on the nominal model.
-``TrackingController(..., ControllerOptions(controller_type))`` constructs the one in
-:data:`LAWS` by name.
 """
 
 from __future__ import annotations
@@ -13,24 +12,30 @@ from __future__ import annotations
 import numpy as np
 
 from vtrack_ros.core import jacobians as jac
+from vtrack_ros.core.camera import Camera
 from vtrack_ros.core.controller import StepResult, TrackingController
+from vtrack_ros.core.gains import ControllerOptions, Gains
+from vtrack_ros.core.robot import RobotModel
 
 
 class NoAdaptation(TrackingController):
     """The paper's law with (33) off."""
 
+    kind = "no_adaptation"
     adapts = False
 
 
 class NoObserver(TrackingController):
     """The paper's law with (30) off: x̂ stays where it was initialised."""
 
+    kind = "no_observer"
     observes = False
 
 
 class KinematicIBVS(TrackingController):
     """q̇_d = −λ Ĵ⁺ Δy (with the posture term and the limits), τ = F(q, q̇, q̇, k_v (q̇_d − q̇)) φ̂."""
 
+    kind = "kinematic_ibvs"
     adapts = False
     observes = False
 
@@ -62,7 +67,21 @@ class KinematicIBVS(TrackingController):
 
 
 LAWS: dict[str, type[TrackingController]] = {
-    "no_adaptation": NoAdaptation,
-    "no_observer": NoObserver,
-    "kinematic_ibvs": KinematicIBVS,
+    law.kind: law for law in (TrackingController, NoAdaptation, NoObserver, KinematicIBVS)
 }
+
+
+def make_controller(
+    robot: RobotModel,
+    camera: Camera,
+    gains: Gains,
+    options: ControllerOptions | None = None,
+    phi0: np.ndarray | None = None,
+    y_d: np.ndarray | None = None,
+    q_posture: np.ndarray | None = None,
+) -> TrackingController:
+    """The controller of ``options.controller_type`` (default: the paper's law); the other
+    arguments as :class:`~vtrack_ros.core.controller.TrackingController`'s."""
+    options = options or ControllerOptions()
+    law = LAWS[options.controller_type]  # ControllerOptions admits only CONTROLLER_TYPES
+    return law(robot, camera, gains, options, phi0=phi0, y_d=y_d, q_posture=q_posture)

@@ -5,10 +5,10 @@ then integrates x̂ and φ̂ over the period (explicit Euler, once per control p
 ``deferred=True`` the integration waits for :meth:`TrackingController.finish`, so that a node
 sends τ first: the torque does not depend on it): the
 common part (posture, x̂(0), prediction, kinematics) in :meth:`TrackingController.step`, the
-paper's law whole in :meth:`TrackingController.law`. ``ControllerOptions.controller_type``
-selects the law: constructing a ``TrackingController`` gives the class of that name in
-:data:`vtrack_ros.core.baselines.LAWS` (``no_adaptation``, ``no_observer``,
-``kinematic_ibvs``), each a small subclass behind the same ``step``.
+paper's law whole in :meth:`TrackingController.law`. The baselines (``no_adaptation``,
+``no_observer``, ``kinematic_ibvs``) are small subclasses behind the same ``step`` in
+:mod:`vtrack_ros.core.baselines`, whose :func:`~vtrack_ros.core.baselines.make_controller`
+builds the law that ``ControllerOptions.controller_type`` names.
 
 Gains K1 and K2 given empty are derived from the model at the posture q_posture (by default
 the first measured q): :func:`~vtrack_ros.core.gains.model_gains`. q̇_r carries a posture
@@ -91,7 +91,9 @@ def initial_x_hat(camera: Camera, T_e: np.ndarray, y: np.ndarray, depth: float) 
 class TrackingController:
     """Wang–Liu–Chen controller for an eye-in-hand arm (the paper's eqs. 16–33).
 
-    ``adapts`` / ``observes``: whether (33) and (30) run (the ablations switch one off).
+    ``adapts`` / ``observes``: whether (33) and (30) run (the ablations switch one off);
+    ``kind``: the ``controller_type`` this class implements
+    (:func:`vtrack_ros.core.baselines.make_controller` picks the class by it).
 
     ``robot`` is the controller's model (its kinematics are trusted; its dynamic parameters
     give φ̂(0) unless ``phi0`` is given); ``y_d`` defaults to the principal point;
@@ -99,18 +101,9 @@ class TrackingController:
     are derived from the model, defaults to the first q given to :meth:`step`.
     """
 
+    kind = "paper"
     adapts = True
     observes = True
-
-    def __new__(cls, *args: object, **kwargs: object) -> TrackingController:
-        """The class of ``options.controller_type`` when constructed as TrackingController."""
-        if cls is TrackingController:
-            options = kwargs.get("options", args[3] if len(args) > 3 else None)
-            kind = (options or ControllerOptions()).controller_type
-            from vtrack_ros.core.baselines import LAWS  # the laws besides the paper's
-
-            cls = LAWS.get(kind, TrackingController)
-        return super().__new__(cls)
 
     def __init__(
         self,
@@ -124,7 +117,12 @@ class TrackingController:
     ) -> None:
         self.robot = robot
         self.camera = camera
-        self.options = options or ControllerOptions()
+        self.options = options or ControllerOptions(self.kind)
+        if self.options.controller_type != self.kind:
+            raise ValueError(
+                f"controller_type {self.options.controller_type!r} given to the {self.kind!r} "
+                "law: build it with vtrack_ros.core.baselines.make_controller"
+            )
         self.n = robot.n
         self.y_d = camera.principal_point if y_d is None else np.asarray(y_d, dtype=float)
         phi0 = robot.phi if phi0 is None else np.asarray(phi0, dtype=float)

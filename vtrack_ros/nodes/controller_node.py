@@ -35,6 +35,7 @@ from sensor_msgs.msg import CameraInfo, JointState
 from std_msgs.msg import Float64MultiArray
 
 from vtrack_ros import cdr, topics
+from vtrack_ros.core.baselines import make_controller
 from vtrack_ros.core.camera import Camera
 from vtrack_ros.core.controller import StepResult, TrackingController
 from vtrack_ros.core.delay import DelayEstimator
@@ -174,7 +175,7 @@ class ControllerNode(Node):
 
     def _make_controller(self, camera: Camera) -> TrackingController:
         y_d = np.asarray(self._p["y_d"], dtype=float) if self._p["y_d"] else None
-        controller = TrackingController(
+        controller = make_controller(
             self.robot,
             camera,
             self._gains,
