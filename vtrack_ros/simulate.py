@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
@@ -37,6 +38,7 @@ from vtrack_ros.core.perturb import perturb_parameters
 from vtrack_ros.core.plant import Actuator, JointSensor, Plant, add_payload
 from vtrack_ros.core.robot import RobotModel
 from vtrack_ros.core.trajectories import TrajectorySpec, make_trajectory
+from vtrack_ros.nodes.controller_params import GAIN_NAMES, PARAMS
 from vtrack_ros.paths import config_path
 
 DIVERGED_PX = 2000.0  # |Δy| beyond this (or a target behind the camera) ends a run as diverged
@@ -306,32 +308,41 @@ def _applied(changes: list[tuple[int, np.ndarray]], steps: int, n: int) -> np.nd
 def load_config(path: str | Path | None) -> tuple[Gains, dict[str, Any]]:
     """Gains and sim settings from a YAML file: a ROS parameter file (``controller:`` /
     ``ros__parameters:``, plus an optional ``simulate:`` section) or a flat mapping.
-    Unknown keys raise ValueError naming them."""
-    data = yaml.safe_load(Path(path or config_path("controller.yaml")).read_text()) or {}
+
+    A key is a controller-node parameter, checked by the node's own spec
+    (:data:`vtrack_ros.nodes.controller_params.PARAMS`), or a :class:`SimSettings` field. The
+    node's parameters this simulation does not use are accepted; for a file given (not the
+    default) they are named in one line on stderr. Raises ValueError naming the file and the
+    key for an unknown key or a value its spec refuses."""
+    source = Path(path or config_path("controller.yaml"))
+    data = yaml.safe_load(source.read_text()) or {}
+    if not isinstance(data, dict):
+        raise ValueError(f"{source}: expected a mapping of settings")
     flat: dict[str, Any] = {}
     for section in ("controller", "simulate"):
         block = data.pop(section, None)
         if isinstance(block, dict):
             flat.update(block.get("ros__parameters", block))
     flat.update(data)
-    gain_names = {f.name for f in fields(Gains)}
-    sim_names = {f.name for f in fields(SimSettings)} - gain_names  # prediction: a gain
-    gains = Gains().with_values(**{k: v for k, v in flat.items() if k in gain_names})
-    sim = {k: v for k, v in flat.items() if k in sim_names}
-    ignored = set(flat) - gain_names - sim_names - NODE_ONLY_PARAMETERS
-    if ignored:
-        raise ValueError(f"unknown setting {sorted(ignored)[0]!r} in {path}")
-    return gains, sim
-
-
-# controller-node parameters that have no meaning in the ROS-free simulation
-NODE_ONLY_PARAMETERS = {
-    "joints", "urdf_path", "robot_description", "camera_frame", "hand_eye", "rate_hz",
-    "controller_type", "y_d", "phi0", "phi0_scale", "x_hat0", "torque_limit", "feature_timeout",
-    "joint_state_timeout", "hold_damping", "publish_ros2_control", "sync_inputs", "sync_wait",
-    "use_camera_info", "intrinsics", "image_size", "stamp_tolerance", "fault_retry",
-    "diagnostics_period", "base_frame", "hold_stiffness", "stall_timeout",
-}  # fmt: skip
+    specs = {spec.name: spec for spec in PARAMS}
+    sim_names = {f.name for f in fields(SimSettings)} - set(GAIN_NAMES)  # prediction: a gain
+    unknown = sorted(set(flat) - set(specs) - sim_names)
+    if unknown:
+        raise ValueError(f"unknown setting {unknown[0]!r} in {source}")
+    try:
+        checked = {k: specs[k].check(v) if k in specs else v for k, v in flat.items()}
+        gains = Gains().with_values(**{k: v for k, v in checked.items() if k in GAIN_NAMES})
+    except ValueError as exc:  # ParameterError and GainError name the parameter
+        raise ValueError(f"{source}: {exc}") from None
+    unused = [k for k in checked if k not in GAIN_NAMES and k not in sim_names]
+    if path is not None and unused:
+        print(
+            f"vtrack simulate: {source}: ignoring {', '.join(unused)} (the controller node's; "
+            "the simulation takes the robot, camera and timing from its robot description "
+            "and options)",
+            file=sys.stderr,
+        )
+    return gains, {k: v for k, v in checked.items() if k in sim_names}
 
 
 def one_line(s: dict[str, Any], settle: float) -> str:

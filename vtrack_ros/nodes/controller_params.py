@@ -1,6 +1,7 @@
 """The controller node's parameters: their declarations (name, default, description, range;
-``vtrack params controller`` and the README's table are made from ``PARAMS``) and their
-translation into the core's robot model, gains and camera mount."""
+``vtrack params controller``, the README's table and ``vtrack simulate --config``'s checks are
+made from ``PARAMS``) and their translation into the core's robot model, gains and camera
+mount. No ROS import: the specs load without it."""
 
 from __future__ import annotations
 
@@ -130,8 +131,9 @@ PARAMS = (
           "/vtrack/ground_truth/object has it, the line of sight) for RViz/Foxglove",
           **STRUCTURE),
     Param("markers_decimation", 4, "publish /vtrack/markers with every Nth publication of the "
-          "state topics only (4: 25 Hz of a 100 Hz loop; RViz draws at 30 Hz at most, and a "
-          "MarkerArray each period was 0.5 ms of the controller's 6 ms of CPU per period)",
+          "state topics only (4: 25 Hz of a 100 Hz loop, about the rate RViz draws at; a "
+          "MarkerArray each period is a large part of the controller's CPU: docs/results.md, "
+          "loop profiles)",
           min=1, max=1000, **STRUCTURE),
     Param("sync_inputs", False, "step on each joint state (bridge lockstep) instead of a timer",
           **STRUCTURE),

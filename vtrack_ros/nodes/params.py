@@ -3,7 +3,8 @@
 A node lists its parameters as :class:`Param` specs; :func:`declare` declares them all with a
 ``ParameterDescriptor`` (description, range), checks every value (from defaults, a
 ``--params-file`` or ``-p``) and raises :class:`ParameterError` naming the parameter and what
-it allows. :func:`watch` validates runtime changes (``ros2 param set``) the same way.
+it allows. :func:`watch` validates runtime changes (``ros2 param set``) the same way. The specs
+themselves need no ROS (``vtrack simulate`` checks its configuration with them).
 Values are coerced the way a YAML author expects: an integer where a float is wanted is
 accepted, a scalar gain where a per-axis list is allowed is accepted.
 """
@@ -13,17 +14,12 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    SetParametersResult,
-)
-from rclpy.exceptions import InvalidParameterValueException
-from rclpy.node import Node
-from rclpy.parameter import Parameter
+if TYPE_CHECKING:  # ROS only where a node declares or watches: the specs load without it
+    from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
 
 
 class ParameterError(ValueError):
@@ -67,6 +63,8 @@ class Param:
         return " ".join(parts)
 
     def descriptor(self) -> ParameterDescriptor:
+        from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+
         desc = ParameterDescriptor(
             name=self.name,
             description=self.description,
@@ -186,6 +184,8 @@ def declare(node: Node, specs: Sequence[Param]) -> dict[str, Any]:
     Raises :class:`ParameterError` for the first bad value, and for a parameter given in a
     parameter file that the node does not know (a typo would otherwise be silently ignored).
     """
+    from rclpy.exceptions import InvalidParameterValueException
+
     values: dict[str, Any] = {}
     for spec in specs:
         default = list(spec.default) if isinstance(spec.default, tuple) else spec.default
@@ -221,6 +221,8 @@ def watch(
     ``on_change`` receives the checked new values by name and may return a reason to refuse
     (e.g. a combination that is inconsistent); a refused change leaves the old values.
     """
+    from rcl_interfaces.msg import SetParametersResult
+
     by_name = {spec.name: spec for spec in specs}
 
     def callback(params: list[Parameter]) -> SetParametersResult:
