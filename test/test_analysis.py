@@ -18,7 +18,9 @@ TS = get_typestore(Stores.ROS2_JAZZY)
 RATE = 50.0  # Hz
 DURATION = 6.0  # s
 T0 = 100.0  # first stamp [s]
-PHI0 = np.array([0.005, 0.167, 0.1, 2.0, 0.03])  # scales differ by 400x
+# a one-joint arm's φ̂(0) in the controller's layout: m, m c (3), I (6), armature, viscous and
+# Coulomb friction; the Coulomb parameter starts at 0 (as the shipped URDFs give it)
+PHI0 = np.array([0.5, 0.01, 0.0, 0.05, 2e-3, 0.0, 3e-3, 0.0, 0.0, 1e-3, 0.01, 0.02, 0.0])
 
 
 # --- metrics on arrays -----------------------------------------------------------------------
@@ -108,7 +110,8 @@ def synthetic_run(n: int) -> dict[str, np.ndarray]:
     dy = np.stack([80.0 * decay + 0.5 * np.sin(4 * t), -50.0 * decay], axis=1)
     truth = np.stack([0.45 + 0.04 * np.cos(2 * t), 0.04 * np.sin(2 * t), 0.1 + 0 * t], axis=1)
     x_hat = truth + 0.2 * decay[:, None]
-    phi = PHI0 * (1 + 0.5 * (1 - decay[:, None]) * np.arange(1, 6) / 5)
+    phi = PHI0 * (1 + 0.5 * (1 - decay[:, None]) * np.linspace(0.2, 1.0, len(PHI0)))
+    phi[:, -1] = 0.03 * (1 - decay)  # the Coulomb parameter grows from 0 to 0.03 N m
     return {"t": t, "dy": dy, "x_hat": x_hat, "truth": truth, "phi": phi}
 
 
@@ -259,10 +262,25 @@ def test_report_metrics_of_the_bag(bag: Path, tmp_path: Path, capsys) -> None:
     assert "image_error_rms_px" in printed and topics.IMAGE_ERROR in printed
 
 
-def test_plot_writes_a_png(bag: Path, tmp_path: Path) -> None:
+def test_plot_shows_the_parameters_in_their_units_grouped_by_kind(bag: Path, tmp_path) -> None:
+    """Panel (c): one axis per kind, each line φ̂_k itself (not divided by φ̂_k(0), which for a
+    parameter starting at 0 blew it up to thousands and flattened the rest)."""
     out = tmp_path / "figure.png"
     assert plot.main([str(bag), "-o", str(out)]) == 0
-    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 20_000
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    run = synthetic_run(int(DURATION * RATE))
+    fig = plot.figure(load(bag))
+    by_title = {ax.get_title(loc="left"): ax for ax in fig.get_axes()}
+    kinds = ["masses [kg]", "first moments m c [kg m]", "inertias, armature [kg m²]",
+             "friction: viscous [N m s/rad], Coulomb [N m]"]  # fmt: skip
+    assert all(k in by_title for k in kinds), list(by_title)
+    lines = {line.get_label(): line.get_ydata() for k in kinds for line in by_title[k].lines}
+    np.testing.assert_allclose(lines["$\\hat{m}_{1}$"], run["phi"][:, 0])  # kg
+    np.testing.assert_allclose(lines["$\\hat{f}_{c,1}$"], run["phi"][:, 12])  # N m, from 0
+    friction = by_title[kinds[3]]
+    low, high = friction.get_ylim()
+    assert low > -0.01 and high < 0.05  # the axis spans the friction's values, 0-0.03
+    assert len(by_title[kinds[1]].lines) == 2  # m c_y starts at 0 and stays: not shown
 
 
 def test_plot_of_a_bag_with_only_image_errors(tmp_path: Path) -> None:
@@ -274,25 +292,6 @@ def test_plot_of_a_bag_with_only_image_errors(tmp_path: Path) -> None:
             w.write(c, i, TS.serialize_cdr(_stamped(v3s, 1.0 + i, vector=v), v3s))
     assert plot.main([str(tmp_path / "b")]) == 0  # default output next to the bag
     assert (tmp_path / "figure.png").exists()
-
-
-def test_phi_normalised_only_when_scales_differ() -> None:
-    phi = np.array([[1.0, 2.0], [2.0, 3.0]])
-    same, divided = plot.normalised(phi)
-    assert not divided and same is phi
-    phi = np.array([[0.01, 2.0, 0.0], [0.02, 3.0, 4.0]])
-    out, divided = plot.normalised(phi)
-    assert divided
-    np.testing.assert_allclose(out, [[1.0, 1.0, 0.0], [2.0, 1.5, 1.0]])
-
-
-def test_phi_starting_at_round_off_of_zero_is_not_divided_by_it() -> None:
-    # the Z1 demo's bag: a parameter 0 in the URDF read 1e-17 at its first sample, and the
-    # figure showed it at 3e14 times its start
-    phi = np.array([[1e-17, 2.0, 0.01], [0.5, 3.0, 0.02]])
-    out, divided = plot.normalised(phi)
-    assert divided
-    np.testing.assert_allclose(out[:, 0], [2e-17, 1.0])  # divided by its peak 0.5, not 1e-17
 
 
 def test_most_changed_prefers_parameters_with_an_initial_value() -> None:
