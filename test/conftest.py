@@ -25,6 +25,17 @@ use_default_dds_profile()  # before any rclpy.init, here and in child processes
 _domains = itertools.count(start=101 + os.getpid() % 50)
 
 
+# a test that asks for one of these starts ROS processes or rclpy nodes: marked `ros`, so that
+# `pytest -m "not ros and not slow"` (the README's fast tier) leaves it out
+ROS_FIXTURES = frozenset({"ros_env", "processes", "probe_factory", "context"})
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    for item in items:
+        if ROS_FIXTURES & set(getattr(item, "fixturenames", ())):
+            item.add_marker(pytest.mark.ros)
+
+
 @pytest.fixture
 def ros_env() -> dict[str, str]:
     """Environment for child ROS processes: a domain of their own, localhost discovery."""
