@@ -79,7 +79,7 @@ from vtrack_ros import cdr, topics
 from vtrack_ros.core.plant import Actuator
 from vtrack_ros.core.robot import ModelError
 from vtrack_ros.nodes.params import ParameterError, declare, watch
-from vtrack_ros.nodes.runtime import run
+from vtrack_ros.nodes.runtime import run, stop
 
 THROTTLE = 2.0  # s between repeated warnings
 MAX_CATCH_UP = 5  # wallclock: periods of physics a tick may catch up before dropping the rest
@@ -436,11 +436,8 @@ class SimBridge(Node):
         self.ticker.cancel()
         self.deadline.cancel()
         self.awaiting = None
-        self.create_timer(EXIT_GRACE, self._exit, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.create_timer(EXIT_GRACE, stop, clock=Clock(clock_type=ClockType.STEADY_TIME))
         return True
-
-    def _exit(self) -> None:
-        raise SystemExit(0)
 
     def _sim_stamp(self) -> TimeMsg:
         return Time(nanoseconds=self.k * self.period_ns).to_msg()

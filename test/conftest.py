@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -88,14 +89,33 @@ class Processes:
             self.stop(proc, signal.SIGINT, timeout=5)
 
 
+# what no node may print, on any end (a signal, ``duration``, a bad input): rclpy's executors
+# log an exception escaping a callback as FATAL, Python prints a Traceback
+UNCLEAN = re.compile(r"\[FATAL\]|Traceback \(most recent call last\)")
+
+
+def unclean_lines(logdir: Path) -> list[str]:
+    """``file:line: text`` of every FATAL or Traceback in the logs under ``logdir`` (the
+    processes' own and those a ``vtrack demo`` writes for its nodes)."""
+    found = []
+    for log in sorted(logdir.rglob("*.log")):
+        for number, line in enumerate(log.read_text(errors="replace").splitlines(), 1):
+            if UNCLEAN.search(line):
+                found.append(f"{log.relative_to(logdir)}:{number}: {line}")
+    return found
+
+
 @pytest.fixture
 def processes(ros_env: dict[str, str], tmp_path: Path) -> Iterator[Processes]:
-    """Start ROS processes in an isolated domain; all of them are stopped after the test."""
+    """Start ROS processes in an isolated domain; all of them are stopped after the test,
+    which then fails if any log under ``tmp_path`` holds a FATAL or a Traceback."""
     procs = Processes(ros_env, tmp_path)
     try:
         yield procs
     finally:
         procs.close()
+    unclean = unclean_lines(tmp_path)
+    assert not unclean, "FATAL or Traceback in a node's log:\n" + "\n".join(unclean)
 
 
 @pytest.fixture

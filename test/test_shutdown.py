@@ -1,11 +1,13 @@
-"""ROS tool-chain defects of issue 14 as processes: node names under a ``__node`` remap, and
-a second signal (launch forwards SIGINT and the process group gets one too) during shutdown."""
+"""Node processes' ends: node names under a ``__node`` remap, a second signal (launch forwards
+SIGINT and the process group gets one too) during shutdown, and no FATAL or Traceback on any
+end (SIGINT, SIGTERM, the bridge's ``duration``)."""
 
 from __future__ import annotations
 
 import os
 import signal
 import subprocess
+import sys
 import time
 from collections import Counter
 from pathlib import Path
@@ -13,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from conftest import unclean_lines
 from geometry_msgs.msg import PointStamped
 from rclpy.node import Node
 from rosbags.highlevel import AnyReader
@@ -151,3 +154,101 @@ def test_sigusr1_dumps_the_stacks_of_a_running_node(processes, node: Node) -> No
     assert "vtrack_ros/cli.py" in processes.log(proc)
     assert proc.poll() is None
     assert processes.stop(proc) == 0, processes.log(proc)
+
+
+SIGNAL_PROBE = """
+import os, sys, time
+from rclpy.node import Node
+from std_msgs.msg import Empty
+from vtrack_ros.nodes.runtime import run
+
+class Probe(Node):
+    def __init__(self):
+        super().__init__("signal_probe")
+        self.pub = self.create_publisher(Empty, "/signal_probe", 10)
+        self.ticks = 0
+        self.create_timer(0.02, self.tick)
+
+    def tick(self):
+        self.ticks += 1
+        if self.ticks == 3:  # a signal that lands in the middle of a callback
+            os.kill(os.getpid(), SIGNAL)
+            time.sleep(0.5)
+        self.pub.publish(Empty())
+        print("published", self.ticks, flush=True)
+
+sys.exit(run(Probe, ["probe"]))
+"""
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["INT", "TERM"])
+def test_a_signal_in_a_callback_leaves_its_publishers_valid(ros_env, sig: int) -> None:
+    """A callback running when the signal comes finishes, publishing included, and the spin
+    ends after it: no ``Failed to publish: publisher's context is invalid`` (a FATAL the
+    bridge once logged on SIGINT, its period's publishing cut by rclpy's shutdown)."""
+    out = subprocess.run(
+        [sys.executable, "-c", SIGNAL_PROBE.replace("SIGNAL", str(int(sig)))],
+        env=ros_env,
+        capture_output=True,
+        text=True,
+        timeout=50,
+    )
+    log = out.stdout + out.stderr
+    assert out.returncode == 0, log
+    assert "published 3" in out.stdout, log
+    assert "FATAL" not in log and "Traceback" not in log, log
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["INT", "TERM"])
+def test_every_node_ends_cleanly_on_a_signal(processes, tmp_path: Path, sig: int) -> None:
+    """The four nodes in a wall-clock run (the bridge publishing every period, the controller
+    commanding, vision detecting, the recorder writing), each stopped by ``sig``: exit 0, and
+    no FATAL or Traceback in any log (the ``processes`` fixture's check, here explicit)."""
+    procs = {
+        "recorder": processes.node(
+            "recorder", "-p", f"output:={tmp_path / 'bag'}", "-p", "poll_period:=0.1"
+        ),
+        "vision": processes.node("vision"),
+        "controller": processes.node("controller"),
+        "sim_bridge": processes.node(
+            "sim_bridge", "-p", "time_mode:=wallclock", "-p", "startup_timeout:=0.0"
+        ),
+    }
+    _wait(
+        lambda: "recording /joint_states" in processes.log(procs["recorder"]),
+        timeout=60,
+        what="the recorder's first joint state",
+    )
+    time.sleep(1.0)
+    for name in ("sim_bridge", "controller", "vision", "recorder"):
+        code = processes.stop(procs[name], sig)
+        assert code == 0, f"{name} exited {code}:\n{processes.log(procs[name])}"
+    assert unclean_lines(tmp_path) == []
+
+
+@pytest.mark.timeout(60)
+def test_the_bridge_ends_its_duration_cleanly(processes, tmp_path: Path) -> None:
+    """``duration`` reached: the bridge exits 0 by itself, with no FATAL or Traceback (it
+    logged ``Exception in 'timers' callback: 0`` and a SystemExit traceback)."""
+    proc = processes.node(
+        "sim_bridge", "-p", "time_mode:=wallclock", "-p", "startup_timeout:=0.0",
+        "-p", "duration:=0.3",
+    )  # fmt: skip
+    assert proc.wait(50) == 0, processes.log(proc)
+    assert "duration 0.3 s reached" in processes.log(proc)
+    assert unclean_lines(tmp_path) == [], processes.log(proc)
+
+
+def test_the_log_check_finds_fatal_and_traceback_lines(tmp_path: Path) -> None:
+    (tmp_path / "logs").mkdir()
+    (tmp_path / "logs" / "bridge.log").write_text(
+        "[INFO] [1.0] [sim_bridge]: ok\n[FATAL] [2.0] [sim_bridge]: Exception in 'timers'\n"
+    )
+    (tmp_path / "vision-1.log").write_text("Traceback (most recent call last):\n  File x\n")
+    (tmp_path / "clean-2.log").write_text("[WARN] [3.0] [controller]: waiting\n")
+    assert unclean_lines(tmp_path) == [
+        "logs/bridge.log:2: [FATAL] [2.0] [sim_bridge]: Exception in 'timers'",
+        "vision-1.log:1: Traceback (most recent call last):",
+    ]

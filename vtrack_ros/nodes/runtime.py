@@ -16,12 +16,12 @@ from typing import Any
 import rclpy
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
-from rclpy.signals import uninstall_signal_handlers
+from rclpy.signals import SignalHandlerOptions
 
 from vtrack_ros.nodes.params import EXECUTOR, ParameterError
 from vtrack_ros.paths import config_path
@@ -71,16 +71,22 @@ LINGER = 0.15
 SHUTDOWN_LIMIT = 20.0
 
 
-# s: the longest the spin waits without looking at the stop flag. In CI a vision node was
-# still in the executor's wait 10 s after SIGINT (its stack dump), with no message to wake it:
-# rclpy's handler had not ended the spin; the flag set by the Python-level handler does.
+# s: the longest the spin waits without looking at the stop flag (no signal and no message
+# wakes the executor's wait: rclpy's own handler, which would, is not installed, see run)
 WAKE = 0.2
 _stop = threading.Event()
 
 
 def _no_keyboard_interrupt(signum: int, frame: object) -> None:
-    """Python-level SIGINT/SIGTERM handler under rclpy's: no KeyboardInterrupt (see
-    :func:`run`), only the stop flag the spin loop checks every ``WAKE`` s."""
+    """Python-level SIGINT/SIGTERM handler: no KeyboardInterrupt (see :func:`run`), only the
+    stop flag the spin loop checks every ``WAKE`` s."""
+    _stop.set()
+
+
+def stop() -> None:
+    """End the node's spin as a signal does: the callback running now finishes, then the spin
+    ends within ``WAKE`` s and :func:`run` shuts down and returns 0. The way for a node to end
+    itself (a ``SystemExit`` raised in a callback is logged by rclpy's executors as FATAL)."""
     _stop.set()
 
 
@@ -105,18 +111,20 @@ def run(make_node: Callable[[], Node], argv: list[str] | None = None) -> int:
 
     A :class:`ParameterError` at start-up prints one line naming the parameter and exits 2,
     as do arguments rcl refuses (a missing or unparsable ``--params-file``).
-    SIGINT/SIGTERM shut down cleanly: ``destroy_node`` runs, so nodes can finalise files, and
-    the exit status is 0. Once the spin has ended, further SIGINT/SIGTERM are ignored until
-    the process exits: shutdown is never cut short (a hung one needs SIGKILL). For a
-    process's main only.
+    SIGINT/SIGTERM (and :func:`stop`) shut down cleanly: the callback in progress finishes,
+    the spin ends, ``destroy_node`` runs, so nodes can finalise files, and the exit status is
+    0. Once the spin has ended, further SIGINT/SIGTERM are ignored until the process exits:
+    shutdown is never cut short (a hung one needs SIGKILL). For a process's main only.
 
-    Why: rclpy's handler (installed by ``rclpy.init``) shuts the context down, which ends the
-    spin, then calls the Python-level handler it found. Python's default one raised
-    KeyboardInterrupt, again on each later signal: a launch forwarding SIGINT plus the process
-    group's own, or a second Ctrl-C, broke ``destroy_node`` (exit -2, a bag without
-    ``metadata.yaml``). Later still, Python's finalisation resets its handlers to the default
-    (a signal then killed the process, -2/-15), and rclpy's, if still installed, crashed it
-    (SIGSEGV). SIG_IGN is the one disposition finalisation leaves alone.
+    Why: rclpy's signal handler (``rclpy.init``'s default) shuts the context down from its own
+    thread at once, in the middle of whatever callback runs: its next publish fails ("publisher's
+    context is invalid", logged FATAL by the executor). So rclpy's handler is not installed;
+    the Python-level one only sets the stop flag, and the context is shut down after the spin,
+    the node destroyed. Python's default handler would raise KeyboardInterrupt, again on each
+    later signal: a launch forwarding SIGINT plus the process group's own, or a second
+    Ctrl-C, broke ``destroy_node`` (exit -2, a bag without ``metadata.yaml``). Python's
+    finalisation resets its handlers to the default (a signal then killed the process,
+    -2/-15); SIG_IGN is the one disposition finalisation leaves alone.
     Before ``destroy_node`` the node lingers ``LINGER`` s, its writers still there, so that a
     reader that missed its last messages gets them repaired (a bag would lack the bridge's
     last period that the controller had answered). A shutdown longer than ``SHUTDOWN_LIMIT``
@@ -124,10 +132,13 @@ def run(make_node: Callable[[], Node], argv: list[str] | None = None) -> int:
     """
     use_default_dds_profile()
     faulthandler.register(signal.SIGUSR1, all_threads=True)
-    for sig in SIGNALS:  # before rclpy.init, so that rclpy's handler chains to it
+    for sig in SIGNALS:
         signal.signal(sig, _no_keyboard_interrupt)
     try:
-        rclpy.init(args=sys.argv if argv is None else argv)
+        rclpy.init(
+            args=sys.argv if argv is None else argv,
+            signal_handler_options=SignalHandlerOptions.NO,
+        )
     except RCLError as exc:
         text = re.sub(r",? at \S+:\d+", "", str(exc)).splitlines()[0]
         print(f"error: {text}", file=sys.stderr)
@@ -143,15 +154,8 @@ def run(make_node: Callable[[], Node], argv: list[str] | None = None) -> int:
     except ParameterError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    except ExternalShutdownException:
-        pass
-    except RCLError:
-        # a signal can invalidate the context between two waits of the executor
-        if rclpy.ok():
-            raise
     finally:
         faulthandler.dump_traceback_later(SHUTDOWN_LIMIT, exit=True)
-        uninstall_signal_handlers()
         for sig in SIGNALS:
             signal.signal(sig, signal.SIG_IGN)
         if node is not None:
