@@ -14,9 +14,11 @@ sim_bridge:
     camera_rate: 100.0                # frames/s; 1/camera_rate a whole number of periods
     time_mode: lockstep               # lockstep (sim time, /clock) or realtime (wall clock)
     real_time_factor: 1.0             # realtime: sim s per wall s paced to (< 1: a slow machine)
-    lockstep_timeout: 1.0             # wall s to wait for the command of a period, then zero torque
+    lockstep_timeout: 1.0             # wall s to wait for the command of a period, then the action below
     startup_timeout: 30.0             # wall s to wait for a controller before t = 0 (0: none)
-    command_timeout: 0.5              # realtime / paused: zero torque once the command is older;
+    command_timeout_action: hold      # once commands stop: hold the position (a driver's safety
+    #                                   stop) or zero torque (the arm falls)
+    command_timeout: 0.5              # realtime / paused: that action once the command is older;
     #                                   longer than the controller's joint_state_timeout + a period,
     #                                   else the arm falls between its last command and the hold;
     #                                   and than a 0.3 s controller stall (issue 12): with 0.25 the

@@ -15,12 +15,13 @@ Time modes (``time_mode``):
   whatever period is waiting, unless stamped JointState commands come too). The command is
   held over [t_k, t_k+1) (physics substeps) and the next period follows from the
   subscription callback, so nothing blocks the executor.
-  If no answer comes within ``lockstep_timeout`` wall seconds, zero torque is applied with a
-  warning. Before period 0 the bridge waits (up to ``startup_timeout``) until a command
-  publisher is connected and each of its topics has ``startup_subscribers.<topic>`` matched
-  subscriptions (a reliable, volatile subscription matched after a message was sent never
-  gets it: with a recorder and vision, the first periods would be missing from the bag or
-  the first frames from vision; ``vtrack demo`` sets the counts of its nodes).
+  If no answer comes within ``lockstep_timeout`` wall seconds, the period runs on the
+  ``command_timeout_action`` with a warning. Before period 0 the bridge waits (up to
+  ``startup_timeout``) until a command publisher is connected and each of its topics has
+  ``startup_subscribers.<topic>`` matched subscriptions (a reliable, volatile subscription
+  matched after a message was sent never gets it: with a recorder and vision, the first periods
+  would be missing from the bag or the first frames from vision; ``vtrack demo`` sets the counts
+  of its nodes).
 - ``realtime`` (sim time, paced to the wall clock at ≤ 1×, like Gazebo): a wall-clock timer
   at the control period runs one period of physics per tick (two to catch up a late tick);
   when the physics falls more than ``MAX_LAG`` behind the wall clock (a loaded machine, a
@@ -28,11 +29,15 @@ Time modes (``time_mode``):
   /clock and every stamp are sim time, so nodes with use_sim_time see continuous time; the
   achieved real-time factor is reported on /diagnostics. A command acts from the physics step
   at which it was received until the next one (as on hardware: not before it arrived, and
-  not only from the next period; zero torque once the command in force is older than
-  ``command_timeout``).
+  not only from the next period; once the command in force is older than
+  ``command_timeout``, the ``command_timeout_action`` until the next command).
 - ``wallclock``: as realtime, but messages are stamped with the wall clock, no /clock is
   published (as with hardware), and physics that falls more than 5 periods behind drops the
   backlog with a warning (the world jumps: for testing a controller's stall handling).
+- ``command_timeout_action``: what acts once commands stop, as a driver's safety stop:
+  ``hold`` (default) holds the position at which they stopped (PD plus gravity compensation
+  from the bridge's model, :mod:`sim_bridge.brake`), ``zero`` applies zero torque (the arm
+  falls). A warning says when it begins, an info line when commands resume.
 - ``actuation_delay`` [s] (any mode, rounded to physics steps): a command acts that long after
   the sample it was computed from (the joint state of its stamp, or its arrival for an
   array or an unknown stamp), and never before it arrived; deterministic in lockstep.
@@ -46,7 +51,7 @@ In realtime and wallclock mode, until a valid
 
 Fault injection: the ``paused`` parameter (settable at run time) withholds /joint_states;
 in lockstep the bridge then runs at real-time pace like ``realtime`` (latest command or
-zero torque) but keeps sim time, /clock, camera and ground truth going.
+the ``command_timeout_action``) but keeps sim time, /clock, camera and ground truth going.
 ``duration`` > 0 stops the node after that many sim seconds: it exits 0 half a wall second
 after the last period, so that its messages are delivered.
 """
@@ -71,6 +76,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import Float64MultiArray
 
+from sim_bridge.brake import Brake
 from sim_bridge.pacing import Pacer
 from sim_bridge.params import PARAMS, camera_link, multiple, world_config
 from sim_bridge.render import encode
@@ -155,6 +161,8 @@ class SimBridge(Node):
         self.arrivals: list[tuple[np.ndarray, float, TimeMsg | None]] = []
         self.held: float | None = None  # wall receive time of the command in force
         self.actuator = Actuator(len(self.world.joint_names))
+        self.brake = Brake(self.world, p["command_timeout_action"])  # the plant actuator drives
+        self.stopped = False  # a stop logged as begun
         self.delay_steps = round(p["actuation_delay"] / self.world.dt)
         self.sampled: dict[tuple[int, int], int] = {}  # stamp -> physics step of the sample
         factor = p["real_time_factor"] if self.mode == "realtime" else 1.0
@@ -306,12 +314,12 @@ class SimBridge(Node):
         self.lockstep_timeouts += 1
         self.get_logger().warning(
             f"no effort command for t = {self.k * self.period_ns * 1e-9:.3f} s within "
-            f"{self.params['lockstep_timeout']:g} s: zero torque",
+            f"{self.params['lockstep_timeout']:g} s: {self._stop_text()}",
             throttle_duration_sec=THROTTLE,
         )
-        self._advance(np.zeros(len(self.world.joint_names)))
+        self._advance(None)
 
-    def _advance(self, tau: np.ndarray) -> None:
+    def _advance(self, tau: np.ndarray | None) -> None:
         self.deadline.cancel()
         self.awaiting = None
         self._step(tau)
@@ -328,7 +336,7 @@ class SimBridge(Node):
         self.pacer.restart(time.monotonic(), self.world.t)
         if self.arrivals:
             tau, self.held, _ = self.arrivals[-1]
-            self.actuator.send(self.world.steps, tau)
+            self._send(self.world.steps, tau)
             self.arrivals.clear()
         self.get_logger().info(f"{why}: physics starts")
 
@@ -364,6 +372,7 @@ class SimBridge(Node):
                 self.pacer.start += (owed - MAX_CATCH_UP * spp) * self.world.dt
                 owed = MAX_CATCH_UP * spp
             self._physics_until(self.world.steps + max(owed, 0), now)
+            self._note_stop()
             self.k += 1
             self._publish(self._stamp(), clock=False)
             self._finished()
@@ -378,6 +387,7 @@ class SimBridge(Node):
                 throttle_duration_sec=THROTTLE,
             )
         self._physics_until(self.world.steps + spp, now)
+        self._note_stop()
         self.k += 1
         self._publish(self._stamp(), clock=True)
         self._finished()
@@ -386,45 +396,74 @@ class SimBridge(Node):
         """Realtime/wallclock: physics up to step ``due``, over the span since the last tick.
         Each command received since then acts from the step its arrival takes in that span
         (the delay is the controller's), or from its sample's step plus the actuation delay
-        if that is later; zero torque from the step at which the command in force became
-        older than ``command_timeout``."""
+        if that is later; the ``command_timeout_action`` from the step at which the command
+        in force became older than ``command_timeout``."""
         k0 = self.world.steps
         for tau, received, stamp in self.arrivals:
             self._time_out(received, now, due)
             arrived = self.pacer.step_in(received, now, k0, due)
             sample = self.sampled.get((stamp.sec, stamp.nanosec), arrived) if stamp else arrived
-            self.actuator.send(max(arrived, sample + self.delay_steps), tau)
+            self._send(max(arrived, sample + self.delay_steps), tau)
             self.held = received
         self.arrivals.clear()
         self._time_out(now, now, due)
-        self.actuator.drive(self.world, k0, due)
+        self.actuator.drive(self.brake, k0, due)
         self.pacer.last = now
 
     def _time_out(self, at: float, now: float, due: int) -> None:
-        """Zero torque from the step at which the command in force is ``command_timeout`` old,
-        if it is by wall time ``at`` (steps as in :meth:`_physics_until`)."""
+        """The ``command_timeout_action`` from the step at which the command in force is
+        ``command_timeout`` old, if it is by wall time ``at`` (steps as in
+        :meth:`_physics_until`)."""
         timeout = self.params["command_timeout"]
         if self.held is not None and at - self.held > timeout:
             step = self.pacer.step_in(self.held + timeout, now, self.world.steps, due)
-            self.actuator.send(step, np.zeros(len(self.world.joint_names)))
+            self._send(step, None)
             self.held = None
 
-    def _fresh_command(self) -> np.ndarray:
+    def _fresh_command(self) -> np.ndarray | None:
+        """Paused lockstep: the latest command, or None (the stop) once it is too old."""
         if self.latest is not None:
             tau, received = self.latest
             if time.monotonic() - received <= self.params["command_timeout"]:
                 return tau
-        return np.zeros(len(self.world.joint_names))
+        return None
+
+    def _send(self, step: int, tau: np.ndarray | None) -> None:
+        """``tau`` (n,) acts from physics step ``step``; None: commands stopped, the
+        ``command_timeout_action`` acts (the brake's hold, or zero torque)."""
+        if tau is None:
+            self.brake.engage(step)
+            self.actuator.send(step, np.zeros(len(self.world.joint_names)))
+            return
+        self.brake.release(step)
+        self.actuator.send(step, tau)
+
+    def _note_stop(self) -> None:
+        """Log once when a stop begins (commands stopped) and once when it ends."""
+        stopped = self.brake.engaged_at is not None and self.brake.released_at is None
+        if stopped == self.stopped:
+            return
+        self.stopped = stopped
+        if stopped:
+            self.get_logger().warning(f"effort commands stopped: {self._stop_text()}")
+        else:
+            self.get_logger().info("effort commands again: the stop ends")
+
+    def _stop_text(self) -> str:
+        if self.brake.action == "hold":
+            return "holding the position (command_timeout_action hold)"
+        return "zero torque (command_timeout_action zero)"
 
     # --- shared ---
 
-    def _step(self, tau: np.ndarray) -> None:
-        """Lockstep: one period of physics; ``tau`` acts from the period's start plus the
-        actuation delay (the command before it until then)."""
+    def _step(self, tau: np.ndarray | None) -> None:
+        """Lockstep: one period of physics; ``tau`` (None: the stop, :meth:`_send`) acts from
+        the period's start plus the actuation delay (the command before it until then)."""
         k0 = self.world.steps
-        self.actuator.send(k0 + self.delay_steps, tau)
-        self.actuator.drive(self.world, k0, k0 + self.steps_per_period)
+        self._send(k0 + self.delay_steps, tau)
+        self.actuator.drive(self.brake, k0, k0 + self.steps_per_period)
         self.k += 1
+        self._note_stop()
 
     def _finished(self) -> bool:
         """Once ``duration`` sim seconds are published: stop, exit 0 after EXIT_GRACE."""

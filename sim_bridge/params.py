@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from sim_bridge.brake import ACTIONS
 from sim_bridge.render import ENCODINGS
 from sim_bridge.world import RENDERERS, ImageOptions, WorldConfig
 from vtrack_ros import topics
@@ -86,7 +87,7 @@ PARAMS = (
     Param(
         "lockstep_timeout",
         1.0,
-        "lockstep: wall s to wait for a command, then zero torque",
+        "lockstep: wall s to wait for a command, then the command_timeout_action",
         0.01,
         60.0,
     ),
@@ -122,9 +123,18 @@ PARAMS = (
     Param(
         "command_timeout",
         0.5,
-        "realtime/paused: zero torque once the latest command is older [s]",
+        "realtime/wallclock/paused: the command_timeout_action once the latest command is "
+        "older [s]",
         0.001,
         10.0,
+    ),
+    Param(
+        "command_timeout_action",
+        "hold",
+        "once commands stop (command_timeout, lockstep_timeout), as a driver's safety stop: "
+        "hold (the position where they stopped: PD plus the model's gravity) or zero (torque: "
+        "the arm falls)",
+        choices=ACTIONS,
     ),
     Param("duration", 0.0, "sim seconds after which the node exits 0 (0: run until stopped)", 0.0),
     Param("paused", False, "withhold /joint_states (fault injection); settable at run time"),

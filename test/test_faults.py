@@ -32,7 +32,7 @@ FEATURE_TIMEOUT = CONTROLLER["feature_timeout"]  # s
 JOINT_STATE_TIMEOUT = CONTROLLER["joint_state_timeout"]  # s
 HOLD_DAMPING = CONTROLLER["hold_damping"]  # N m s/rad
 HOLD_STIFFNESS = CONTROLLER["hold_stiffness"]  # N m/rad
-# s, config/sim.yaml: the bridge's zero torque once commands stop
+# s, config/sim.yaml: the bridge's stop (command_timeout_action) once commands stop
 COMMAND_TIMEOUT = yaml.safe_load(config_path("sim.yaml").read_text())["sim_bridge"][
     "ros__parameters"
 ]["command_timeout"]
@@ -257,7 +257,7 @@ def test_controller_killed_and_restarted_converges_again(system):
     assert len(starts) == 2, found
     t_cmd, _ = sim(rec, "effort_command")
     gap = np.flatnonzero(np.diff(t_cmd) > 1.5 * PERIOD)
-    # the periods without a controller (bridge: zero torque after lockstep_timeout): one
+    # the periods without a controller (bridge: its hold after lockstep_timeout): one
     # outage, after which every period has its command. Inside it the restarted controller
     # may answer a joint state the bridge had already given up on (CI: commands 1.99, 2.02,
     # 2.04: the bridge ignored the late 2.02 and said so), never more than a few.

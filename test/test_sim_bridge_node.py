@@ -16,6 +16,7 @@ from rcl_interfaces.msg import ParameterType, ParameterValue
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from sim_bridge.brake import Brake
 from sim_bridge.node import SimBridge
 from sim_bridge.pacing import Pacer
 from sim_bridge.world import World
@@ -110,6 +111,7 @@ def test_lockstep_without_a_controller_times_out_to_zero_torque(processes, probe
         "sim_bridge",
         *("-p", "startup_timeout:=20.0", "-p", "lockstep_timeout:=0.05"),
         *("-p", "duration:=0.3", "-p", "camera_rate:=50.0"),
+        *("-p", "command_timeout_action:=zero"),  # test_brake.py has the hold
     )
     probe.spin_while_running(proc, 40.0)
     log = processes.log(proc)
@@ -356,9 +358,10 @@ def realtime_bridge(world: World, **state) -> SimpleNamespace:
     bridge = SimpleNamespace(
         world=world, pacer=Pacer(0.01, 0.05, start=100.0, last=100.0),
         params={"command_timeout": 0.1},
-        actuator=Actuator(3), **{**defaults, **state},
+        actuator=Actuator(3), brake=Brake(world, "zero"), **{**defaults, **state},
     )  # fmt: skip
     bridge._time_out = lambda *args: SimBridge._time_out(bridge, *args)
+    bridge._send = lambda *args: SimBridge._send(bridge, *args)
     return bridge
 
 

@@ -11,7 +11,7 @@ Time mode: the bridge in ``realtime`` (sim time paced to the wall clock, /clock)
 on its own timer (``sync_inputs: false``, as with a hardware driver). In lockstep a stalled
 controller only pauses the simulation (the bridge waits for its command), so nothing would be
 tested. A stalled controller in realtime leaves the arm on its last command, then on the
-bridge's zero torque (``command_timeout``); on resume the controller steps over the true
+bridge's hold (``command_timeout``); on resume the controller steps over the true
 elapsed time. A stalled bridge stops sim time for everyone (no /clock); on resume sim time
 goes on where it stopped (it must not jump).
 
