@@ -36,7 +36,7 @@ from provenance import code_version
 from results import load_average, machine, write_section
 
 from vtrack_ros import simulate
-from vtrack_ros.analysis.metrics import DIVERGE_BOUND_PX, DIVERGE_END_PX
+from vtrack_ros.analysis.metrics import DIVERGE_END_PX
 from vtrack_ros.core.controller import TrackingController
 from vtrack_ros.core.description import load_description
 from vtrack_ros.paths import config_path
@@ -273,8 +273,8 @@ def main(argv: list[str] | None = None) -> int:
         f"average (1/5/15 min) {load0} at the start, {load_average()} at the end. "
         f"`python bench/departures.py --robot {' '.join(args.robot)}`: `vtrack simulate`'s "
         f"closed loop (ROS-free), 4 cm 0.3 Hz circle, {args.duration:g} s, errors over "
-        f"t ≥ {args.duration / 2:g} s. **diverged**: |Δy| above {DIVERGE_BOUND_PX:g} px at "
-        f"some time or a mean above {DIVERGE_END_PX:g} px over the last tenth of the run "
+        f"t ≥ {args.duration / 2:g} s. **diverged**: a mean |Δy| above {DIVERGE_END_PX:g} px "
+        f"over the last tenth of the run or a non-finite value "
         f"(`analysis/metrics.py`); 'at T s': stopped there (|Δy| > "
         f"{simulate.DIVERGED_PX:g} px or the target behind the camera)."
     )

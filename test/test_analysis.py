@@ -58,8 +58,8 @@ def test_torque_peak_and_divergence() -> None:
     bad[50, 0] = np.nan
     assert metrics.diverged(bad)
     bad = small.copy()
-    bad[50, 0] = metrics.DIVERGE_BOUND_PX + 1.0  # a wild excursion
-    assert metrics.diverged(bad)
+    bad[50, 0] = metrics.LOST_BOUND_PX + 1.0  # a wild excursion, tracking again after it
+    assert not metrics.diverged(bad)
     bad = small.copy()
     bad[-10:] = [0.0, metrics.DIVERGE_END_PX + 10.0]  # large over the last 10 %
     assert metrics.diverged(bad)
@@ -68,6 +68,55 @@ def test_torque_peak_and_divergence() -> None:
     assert not metrics.diverged(bad, end_px=mean + 0.1)
     assert metrics.diverged(bad, end_px=mean - 0.1)
     assert metrics.diverged(np.empty((0, 2)))
+
+
+def test_lost_spans_are_excursions_and_gaps_merged_when_they_touch() -> None:
+    """Out of the image at 2.0 s (|dy| beyond the bound), no image error from 2.1 to 3.0 s,
+    beyond again until 3.2 s: one span 2.0-3.2 s; a lone gap at 5-5.5 s; a gap at the end."""
+    t = np.round(np.concatenate([np.arange(0, 2.11, 0.01), np.arange(3.0, 5.001, 0.01),
+                                 np.arange(5.5, 6.001, 0.01)]), 9)  # fmt: skip
+    dy = np.full((len(t), 2), 1.0)
+    dy[(t >= 2.0) & (t <= 2.1)] = [metrics.LOST_BOUND_PX + 50.0, 0.0]
+    dy[(t >= 3.0) & (t < 3.2)] = [0.0, -metrics.LOST_BOUND_PX - 1.0]
+    spans = metrics.lost_spans(t, dy, end=7.0)
+    assert [(round(s["start_s"], 6), round(s["length_s"], 6)) for s in spans] == [
+        (2.0, 1.2), (5.0, 0.5), (6.0, 1.0)
+    ]  # fmt: skip
+    assert spans[0]["cause"] == (
+        f"image error beyond {metrics.LOST_BOUND_PX:g} px, then no image error"
+    )
+    assert spans[1]["cause"] == spans[2]["cause"] == "no image error"
+    assert not metrics.diverged(dy)  # tracking at the end of the samples
+    assert metrics.lost_spans(t, np.ones((len(t), 2)))[0]["start_s"] == pytest.approx(2.1)
+    assert metrics.lost_spans(np.empty(0), np.empty((0, 2))) == []
+
+
+def test_a_lost_span_takes_the_cause_of_the_controller_event_in_it() -> None:
+    """The controller's hold event (its ``last_event``, repeated in later reports) names the
+    cause; a hold for stale joint states outside the span does not."""
+    from vtrack_ros.analysis.bag import Diagnostic, Recording, Series
+
+    def report_(t: float, event: str, at: float) -> Diagnostic:
+        values = {"last_event": event, "last_event_stamp": f"{T0 + at:.9f}"}
+        return Diagnostic(T0 + t, "vtrack/controller", 1, "", values)
+
+    t = np.round(np.concatenate([np.arange(0, 1.5, 0.01), np.arange(2.5, 4.0, 0.01)]), 9)
+    err = Series(t, np.ones((len(t), 2)), ("u", "v"))
+    rec = Recording(Path("run"), T0, {"image_error": err}, [
+        report_(1.2, "waiting -> tracking: inputs seen", 0.05),
+        report_(1.7, "tracking -> hold: target lost (feature 0.2 s old)", 1.69),
+        report_(1.8, "tracking -> hold: target lost (feature 0.2 s old)", 1.69),  # repeated
+        report_(2.6, "hold -> tracking: inputs fresh", 2.55),
+        report_(3.5, "tracking -> hold: joint states stale", 3.5),
+    ], {})  # fmt: skip
+    s = report.summary(rec, settle=3.0)
+    assert s["lost"] == [
+        {"start_s": pytest.approx(1.49), "length_s": pytest.approx(1.01),
+         "cause": "target lost (feature 0.2 s old)"}
+    ]  # fmt: skip
+    assert not s["diverged"]
+    assert "at 1.490 s for 1.010 s: target lost" in report.text({**s, "bag": "run"})
+    assert "- at 1.490 s for 1.010 s: target lost" in report.markdown({**s, "bag": "run"})
 
 
 def test_periods_missed() -> None:

@@ -315,3 +315,41 @@ def test_bridge_killed_the_controller_holds_reports_and_lives(system):
     assert "Traceback" not in system.log("controller")
     print(f"bridge killed at {t_q[-1]:.2f} s sim, controller in hold and reporting "
           f"{reported:.2f} s (wall) later, peak {peak.round(4)}")  # fmt: skip
+
+
+OUTRUN = [(0.0, 0, 0, 0), (1.5, 0, 0, 0), (1.7, 0, 0.8, 0), (2.5, 0, 0.8, 0), (4.5, 0, 0, 0)]
+
+
+@pytest.mark.timeout(180)
+@pytest.mark.parametrize("comes_back", [True, False], ids=["returns", "gone"])
+def test_demo_reports_a_lost_target_as_a_span_and_fails_only_if_it_stays_lost(
+    processes, tmp_path, comes_back: bool
+) -> None:
+    """``vtrack demo`` on the outrun case (the target leaves the image at 1.5 s, back from
+    2.5 s): the loss is one span in the summary with the controller's cause, the run tracks
+    again and exits 0. The same target that never comes back: diverged, exit 1."""
+    from test_demo import demo, finish
+
+    from vtrack_ros.demo import EXIT_DIVERGED, EXIT_OK
+
+    rows = OUTRUN if comes_back else OUTRUN[:3]
+    csv = offsets_csv(tmp_path / "outrun.csv", rows)
+    out = tmp_path / "run"
+    args = ("--duration", "7", "--settle", "5", "--trajectory", str(csv), "--trajectory-relative")
+    proc = demo(processes, out, *args)
+    code = finish(processes, proc, 150)
+    s = yaml.safe_load((out / "summary.json").read_text())
+    print(f"exit {code}, lost {s['lost']}, RMS {s['image_error_rms_px']} px")
+    lost = s["lost"]
+    assert len(lost) == 1, lost
+    assert 1.5 < lost[0]["start_s"] < 1.7, lost  # measured 1.51 s
+    assert "outside the image" in lost[0]["cause"] or "target lost" in lost[0]["cause"], lost
+    if comes_back:
+        assert code == EXIT_OK, processes.log(proc)
+        assert not s["diverged"]
+        assert 2.5 < lost[0]["start_s"] + lost[0]["length_s"] < 4.5, lost  # measured 4.26 s
+        assert s["image_error_rms_px"] < 0.5  # t ≥ 5 s; measured 0.041 px
+    else:
+        assert code == EXIT_DIVERGED, processes.log(proc)
+        assert s["diverged"]
+        assert lost[0]["start_s"] + lost[0]["length_s"] == pytest.approx(7.0, abs=0.02), lost

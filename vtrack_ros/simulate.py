@@ -345,6 +345,7 @@ def one_line(s: dict[str, Any], settle: float) -> str:
         f"px, max {px('image_error_max_px')} px (t ≥ {settle:g} s), settle {s['settle_time_s']}, "
         f"torque peak {s['torque_peak_nm']:.3f} N m"
         + (", DIVERGED" if s["diverged"] else "")
+        + (f", target lost {len(s['lost'])} times" if s["lost"] else "")
         + (f", joints beyond their limits [rad]: {excess}" if excess else "")
     )
 

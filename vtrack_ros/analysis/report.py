@@ -4,7 +4,9 @@ The keys of :func:`vtrack_ros.analysis.metrics.summarize` (the same as ``vtrack 
 computed from ``/vtrack/image_error`` and ``/vtrack/effort_command``, plus what only a bag
 has: control periods missed (from ``/vtrack/timing``), compute time, diagnostics by level,
 per-topic message counts, and how long before the end the image errors stop (a run whose
-image errors stop more than 1 s early counts as diverged: the target was lost).
+image errors stop more than 1 s early counts as diverged: the target was lost at the end).
+Each span without tracking (``lost``) takes its cause from the controller's event that began
+it (``tracking -> hold: target lost ...``) where the bag has one.
 The real-time factor is not in a sim-time bag; ``vtrack demo`` adds it.
 """
 
@@ -19,10 +21,38 @@ from typing import Any
 import numpy as np
 
 from vtrack_ros.analysis.bag import BagError, Recording, open_run
-from vtrack_ros.analysis.metrics import SETTLE_THRESHOLD_PX, periods_missed, summarize
+from vtrack_ros.analysis.metrics import (
+    LOST_GAP_S,
+    SETTLE_THRESHOLD_PX,
+    lost_spans,
+    periods_missed,
+    summarize,
+)
 
 LEVELS = ("ok", "warn", "error", "stale")
 LOST_AT_END_S = 1.0  # image errors ending longer than this before the recording: diverged
+STOPPED = ("tracking -> hold", "tracking -> fault")  # the controller's events that stop tracking
+
+
+def stop_events(rec: Recording) -> list[tuple[float, str]]:
+    """(t [s, the recording's], reason) of the controller's events that ended tracking, in
+    order; from every report's ``last_event``, so that an event report lost still counts."""
+    found = {
+        (float(d.values["last_event_stamp"]) - rec.t0, d.values["last_event"])
+        for d in rec.diagnostics
+        if d.name == "vtrack/controller" and "last_event" in d.values
+    }
+    return sorted((t, event.split(": ", 1)[-1]) for t, event in found if event.startswith(STOPPED))
+
+
+def with_causes(spans: list[dict[str, Any]], events: list[tuple[float, str]]) -> None:
+    """Give each span the reason of the controller's stop event in it (up to ``LOST_GAP_S``
+    before it: the controller holds once the feature is older than its feature_timeout)."""
+    for span in spans:
+        start, stop = span["start_s"] - LOST_GAP_S, span["start_s"] + span["length_s"]
+        reasons = [why for t, why in events if start <= t <= stop]
+        if reasons:
+            span["cause"] = reasons[0]
 
 
 def summary(
@@ -42,6 +72,8 @@ def summary(
     gap = rec.end() - float(t[-1]) if len(t) else rec.end()
     out["image_error_gap_at_end_s"] = gap
     out["diverged"] = bool(out["diverged"] or gap > LOST_AT_END_S)
+    out["lost"] = lost_spans(t, dy, rec.end())
+    with_causes(out["lost"], stop_events(rec))
     timing = rec.get("timing")
     if timing is not None and len(timing.t):
         compute_ms = 1e3 * timing.v[:, 0]
@@ -82,14 +114,21 @@ UNITS = {
 def text(s: dict[str, Any]) -> str:
     """Plain-text table for the terminal."""
     lines = [f"run {s['bag']}"]
-    scalars = [(k, v) for k, v in s.items() if not isinstance(v, dict) and k != "bag"]
+    scalars = [(k, v) for k, v in s.items() if not isinstance(v, dict | list) and k != "bag"]
     lines += [f"  {k:<22} {_fmt(v):>10} {UNITS.get(k, '')}" for k, v in scalars]
+    lines.append(f"  target lost            {len(s['lost']):>10} times")
+    lines += [f"    {span_text(span)}" for span in s["lost"]]
     lines.append(
         "  diagnostics            " + ", ".join(f"{k} {v}" for k, v in s["diagnostics"].items())
     )
     lines.append("  messages per topic")
     lines += [f"    {topic:<32} {n:>8}" for topic, n in s["message_counts"].items()]
     return "\n".join(lines)
+
+
+def span_text(span: dict[str, Any]) -> str:
+    """One lost span for people: when, how long, why."""
+    return f"at {span['start_s']:.3f} s for {span['length_s']:.3f} s: {span['cause']}"
 
 
 def markdown(s: dict[str, Any]) -> str:
@@ -104,8 +143,10 @@ def markdown(s: dict[str, Any]) -> str:
         "| metric | value | unit |",
         "|---|---:|---|",
     ]
-    skip = {"bag", "diverged", "diagnostics", "message_counts"}
+    skip = {"bag", "diverged", "diagnostics", "message_counts", "lost"}
     lines += [f"| {k} | {_fmt(v)} | {UNITS.get(k, '')} |" for k, v in s.items() if k not in skip]
+    lines += ["", f"Target lost {len(s['lost'])} times."]
+    lines += [f"- {span_text(span)}" for span in s["lost"]]
     lines += ["", "| diagnostics level | statuses |", "|---|---:|"]
     lines += [f"| {k} | {v} |" for k, v in s["diagnostics"].items()]
     lines += ["", "| topic | messages |", "|---|---:|"]

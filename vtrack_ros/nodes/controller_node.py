@@ -574,7 +574,8 @@ class ControllerNode(Node):
         """/diagnostics: state, counts, compute time since the last report; also on events.
         Every report repeats the last event (``last_event``, ``last_event_stamp`` [s])."""
         state = self.supervisor.state
-        level = {State.TRACKING: OK, State.FAULT: ERROR}.get(state, WARN)
+        # waiting for the first inputs is the normal start-up, not a warning; hold is
+        level = {State.TRACKING: OK, State.WAITING: OK, State.FAULT: ERROR}.get(state, WARN)
         if level == OK and self._at_limit:
             level = WARN
         compute, horizons = self._compute, self._horizons
