@@ -2,7 +2,7 @@
 
     python bench/chain_floor.py [--periods 1000] [--warmup 100] [--runs 3] [--domain 91]
                                 [--composed] [--recorder] [--executor events|single_threaded]
-                                [--out docs/results.md]
+                                [--out runs/results.md]
 
 The lockstep loop is a serial chain over topics, one 10 ms period of sim time at a time
 (sim_bridge/node.py, vtrack_ros/nodes/): the bridge publishes period k (camera image 640x400

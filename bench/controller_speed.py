@@ -1,6 +1,6 @@
 """Speed of the controller: the core's step per controller type, and the node's period jitter.
 
-    .venv/bin/python bench/controller_speed.py [--steps 2000] [--node SECONDS] [--out FILE]
+    .venv/bin/python bench/controller_speed.py [--steps 2000] [--node SECONDS] [--data]
 
 For the 3-DOF arm (config/arm3dof.urdf, camera_optical_frame), the 6-DOF UR5 (tool0) and the
 7-DOF Panda (panda_hand, fingers locked) of example-robot-data, each controller type runs
@@ -8,7 +8,7 @@ For the 3-DOF arm (config/arm3dof.urdf, camera_optical_frame), the 6-DOF UR5 (to
 ``TrackingController.step`` alone and the node's whole period work (``FeatureRates.at`` with
 the image Jacobian, then ``step``), and prints median and p99 [ms] against the issue's goal
 (median ≤ 0.3 ms, p99 ≤ 1 ms for the step) and the Panda's paper step against issue 11's goal
-(≤ 2× the 3-DOF step); ``--out`` writes the table into its section of docs/results.md. ``--node
+(≤ 2× the 3-DOF step); ``--data`` writes docs/data/controller_speed.json. ``--node
 S`` then starts the controller node as a process (wall time, 100 Hz timer) fed with joint
 states and features at 100 Hz by this process for S seconds, and prints the period between its
 effort commands (p50/p99/max), missed periods (> 1.5 periods) and its own compute time from
@@ -95,30 +95,19 @@ def ms(seconds: np.ndarray) -> tuple[float, float]:
     return float(np.median(seconds) * 1e3), float(np.percentile(seconds, 99) * 1e3)
 
 
-def core_table(steps: int) -> list[str]:
-    """Print the table of step times and return it as Markdown lines."""
-    print(f"core step, {steps} periods each (goal: step median ≤ {GOAL_MEDIAN_MS} ms, "
-          f"p99 ≤ {GOAL_P99_MS} ms)")  # fmt: skip
-    header = f"{'robot':<8} {'controller':<15} {'step p50':>9} {'step p99':>9} "
-    print(header + f"{'+rates p50':>11} {'+rates p99':>11}  verdict")
-    lines = ["| robot | controller | step p50 [ms] | step p99 [ms] | +rates p50 [ms] | "
-             "+rates p99 [ms] |", "|---|---|---|---|---|---|"]  # fmt: skip
-    paper = {}
+def core_rows(steps: int) -> list[dict]:
+    """Step times of every robot and controller type [ms], printed as they come."""
+    rows = []
     for name in ROBOTS:
         for controller_type in CONTROLLER_TYPES:
             step_s, period_s = bench_core(name, controller_type, steps)
             (s50, s99), (p50, p99) = ms(step_s[10:]), ms(period_s[10:])
-            ok = s50 <= GOAL_MEDIAN_MS and s99 <= GOAL_P99_MS
-            print(f"{name:<8} {controller_type:<15} {s50:9.3f} {s99:9.3f} {p50:11.3f} "
-                  f"{p99:11.3f}  {'ok' if ok else 'SLOW'}")  # fmt: skip
-            lines.append(f"| {name} | {controller_type} | {s50:.3f} | {s99:.3f} | {p50:.3f} | "
-                         f"{p99:.3f} |")  # fmt: skip
-            if controller_type == "paper":
-                paper[name] = s50
-    ratio = paper["panda"] / paper["arm3dof"]
-    verdict = f"7-DOF Panda paper step / 3-DOF step: {ratio:.2f}x (goal ≤ 2x)"
-    print(verdict)
-    return [*lines, "", verdict]
+            print(f"{name:<8} {controller_type:<15} step {s50:.3f} / {s99:.3f} ms, "
+                  f"+rates {p50:.3f} / {p99:.3f} ms (p50 / p99)")  # fmt: skip
+            rows.append({"robot": name, "controller": controller_type,
+                         "step_p50_ms": s50, "step_p99_ms": s99,
+                         "period_p50_ms": p50, "period_p99_ms": p99})  # fmt: skip
+    return rows
 
 
 def node_jitter(seconds: float) -> None:
@@ -197,15 +186,16 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--steps", type=int, default=2000)
     p.add_argument("--node", type=float, default=0.0, help="seconds of the node jitter run")
-    p.add_argument("--out", default=None, help="write the table into this results file")
+    p.add_argument("--data", action="store_true", help="write docs/data/controller_speed.json")
     args = p.parse_args(argv)
-    lines = core_table(args.steps)
-    if args.out:
-        from results import load_average, machine, write_section
+    if args.data:
+        from results import Run
 
-        head = f"Core controller step (bench/controller_speed.py, {args.steps} periods), "
-        head += f"{machine()}, load {load_average()}:"
-        write_section(Path(args.out), "controller_speed", "\n".join([head, "", *lines]))
+        run_ = Run("controller_speed")
+        run_.write({"steps": args.steps, "goal_median_ms": GOAL_MEDIAN_MS,
+                    "goal_p99_ms": GOAL_P99_MS, "rows": core_rows(args.steps)})  # fmt: skip
+    else:
+        core_rows(args.steps)
     if args.node > 0:
         node_jitter(args.node)
     return 0

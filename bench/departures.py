@@ -1,7 +1,6 @@
 """What each departure of the package from the paper as printed does (issue 13).
 
     python bench/departures.py [--robot arm3dof [ur5 ...]] [--jobs 2] [--duration 20]
-                               [--out docs/results.md] [--readme README.md]
 
 ROS-free (:func:`vtrack_ros.simulate.run`), the 4 cm, 0.3 Hz circle. Rows: the package's
 default (config/controller.yaml); the paper as printed (config/paper_as_printed.yaml); each
@@ -10,9 +9,9 @@ at once. Columns: exact parameters; φ̂(0) = 0.5 × the true parameters (``--pa
 0.5 px image noise + one frame of latency. Each cell: RMS and max of |Δy| over the second
 half of the run, or the time it diverged.
 
-Writes section ``departures`` of docs/results.md (every robot given; with the machine, the
-load and the commit it ran on) and, for the first robot, the compact table of section
-``readme-departures`` of README.md (default → printed per column) when its markers exist.
+Writes docs/data/departures.json (every robot given); bench/templates/departures.py makes the
+full tables of docs/results.md and departures_readme.py the README's compact one (the first
+robot, default → printed per column).
 
 One departure has no setting in `vtrack simulate`: the armature and the viscous friction in
 the controller's model. Its row builds the controller with those entries of φ̂(0) set to 0
@@ -32,8 +31,7 @@ from pathlib import Path
 from unittest import mock
 
 import numpy as np
-from provenance import code_version
-from results import load_average, machine, write_section
+from results import Run
 
 from vtrack_ros import simulate
 from vtrack_ros.analysis.metrics import DIVERGE_BOUND_PX, DIVERGE_END_PX
@@ -176,6 +174,11 @@ def code_fingerprint() -> str:
     return digest.hexdigest()
 
 
+def prediction(config: str | None) -> float:
+    """The ``prediction`` [s] a config gives."""
+    return simulate.load_config(config)[0].prediction
+
+
 def one(job: tuple[str, Departure, str, dict, float]) -> dict:
     """One run: robot, row, column name, column settings, duration → its summary."""
     robot, row, column, col_settings, duration = job
@@ -199,129 +202,36 @@ def one(job: tuple[str, Departure, str, dict, float]) -> dict:
             **res.summary}  # fmt: skip
 
 
-def cell(r: dict, compact: bool = False) -> str:
-    """'RMS / max' [px]; a diverged run marked, with the time it was stopped at if it was.
-    ``compact``: the RMS alone, 'div.' for diverged (README)."""
-    stopped = r["end_s"] < r["duration_s"] - 0.015  # the run was stopped before its end
-    if r["diverged"] and (stopped or r["image_error_rms_px"] is None):
-        return "**div.**" if compact else f"**diverged** at {r['end_s']:.2f} s"
-    rms = r["image_error_rms_px"]
-    if compact:
-        return f"{rms:.3g} **div.**" if r["diverged"] else f"{rms:.3f}"
-    text = f"{rms:.3f} / {r['image_error_max_px']:.3f}"
-    return f"**diverged** (peak {r['peak_px']:.0f}): {text}" if r["diverged"] else text
-
-
-def full_table(by: dict, robot: str) -> str:
-    head = "| row | " + " | ".join(f"{c}: RMS / max px" for c, _ in COLUMNS) + " |"
-    lines = [head, "|" + "---|" * (1 + len(COLUMNS))]
-    for row in ROWS:
-        cells = " | ".join(cell(by[(robot, row.name, c)]) for c, _ in COLUMNS)
-        lines.append(f"| {row.name} | {cells} |")
-    return "\n".join(lines)
-
-
-def readme_table(by: dict, robot: str) -> str:
-    """departure | printed | package | per column: default RMS → printed-form RMS."""
-    cols = " | ".join(c for c, _ in COLUMNS)
-    lines = [
-        f"| departure | the paper prints | the package does | {cols} |",
-        "|" + "---|" * (3 + len(COLUMNS)),
-    ]
-    for row in [*DEPARTURES, PRINTED_ROW, ALL_ROW]:
-        effect = " | ".join(
-            f"{cell(by[(robot, DEFAULT.name, c)], True)} → {cell(by[(robot, row.name, c)], True)}"
-            for c, _ in COLUMNS
-        )
-        printed, package = (t.replace("|", "\\|") for t in (row.printed, row.package))
-        lines.append(f"| {row.name} | {printed} | {package} | {effect} |")
-    return "\n".join(lines)
-
-
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("--robot", nargs="+", default=["arm3dof"], help="robot descriptions")
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--duration", type=float, default=20.0)
-    p.add_argument("--out", default="docs/results.md")
-    p.add_argument("--readme", default="README.md")
     args = p.parse_args(argv)
-    version, code, load0, t0 = (
-        code_version(),
-        code_fingerprint(),
-        load_average(),
-        time.perf_counter(),
-    )
+    run_, code = Run("departures"), code_fingerprint()
     jobs = [
         (rb, row, c, ch, args.duration) for rb in args.robot for row in ROWS for c, ch in COLUMNS
     ]
-    rows = []
+    runs = []
     with ProcessPoolExecutor(args.jobs) as pool:
         for i, r in enumerate(pool.map(one, jobs), 1):
-            rows.append(r)
+            runs.append(r)
             print(f"\r{i}/{len(jobs)} runs", end="", file=sys.stderr, flush=True)
     print(file=sys.stderr)
-    wall = time.perf_counter() - t0
-    changed = (
-        ""
-        if code_fingerprint() == code
-        else f" (**the code changed during the run**: {code_version()} at the end)"
-    )
-    by = {(r["robot"], r["row"], r["column"]): r for r in rows}
-    header = (
-        f"{machine()}, {version}{changed}; {args.jobs} processes, {wall:.0f} s wall, load "
-        f"average (1/5/15 min) {load0} at the start, {load_average()} at the end. "
-        f"`python bench/departures.py --robot {' '.join(args.robot)}`: `vtrack simulate`'s "
-        f"closed loop (ROS-free), 4 cm 0.3 Hz circle, {args.duration:g} s, errors over "
-        f"t ≥ {args.duration / 2:g} s. **diverged**: |Δy| above {DIVERGE_BOUND_PX:g} px at "
-        f"some time or a mean above {DIVERGE_END_PX:g} px over the last tenth of the run "
-        f"(`analysis/metrics.py`); 'at T s': stopped there (|Δy| > "
-        f"{simulate.DIVERGED_PX:g} px or the target behind the camera)."
-    )
-    text = [
-        "## Departures from the paper as printed (issue 13)",
-        "",
-        header,
-        "",
-        "Rows: the package default (config/controller.yaml); the paper as printed "
-        "(config/paper_as_printed.yaml: ẏ differentiated from the features, K3 sgn(s_q) "
-        "with K3 = 0.02 N m and no boundary layer, undamped D̂⁺); then each departure "
-        "switched back to the printed form alone on top of the default; last, all of them "
-        "together. With ẏ from the features (`polyfit`, window 0.05 s) q̇_r = −D̂⁺(ẑλΔy − "
-        "Ḃx̂) depends on q̇ through Ḃ(q, y, q̇, ẏ), as printed; with `ego_motion` "
-        "(ẏ = Ĵq̇ + w) the q̇ terms cancel and q̇_r = −ẑD̂⁺(λΔy + w). 'x̂(0) off the ray': "
-        "2 cm perpendicular to the first measured ray at `nominal_depth`; 'at 1.5× depth': "
-        "on the ray at 1.5× the true depth (default: on the ray at `nominal_depth` 0.45 m, "
-        "the true depth of this target; 'everything as printed' has both). "
-        "'no armature, no friction': φ̂(0) with those "
-        "entries 0 (they still adapt by (33), from their floor scale). Columns: exact "
-        "parameters in φ̂(0); φ̂(0) = 0.5× the true parameters; 0.5 px image noise and one "
-        "frame (10 ms) of latency. 'everything as printed': config/paper_as_printed.yaml "
-        "with every other row's printed form too. `prediction` as the configs give it: "
-        f"config/controller.yaml {simulate.load_config(None)[0].prediction:g} s, "
-        f"config/paper_as_printed.yaml {simulate.load_config(PRINTED)[0].prediction:g} s. "
-        "(peak N): the largest |Δy| of the run [px]. Not switchable by a gain and not "
-        "measured here: the joint/velocity-limit bounds of q̇_r, the gains derived from the "
-        "model.",
-    ]
-    for robot in args.robot:
-        text += ["", f"### {load_description(robot).name}", "", full_table(by, robot)]
-    write_section(Path(args.out), "departures", "\n".join(text))
-    print("\n".join(text))
-    readme = Path(args.readme)
-    first = args.robot[0]
-    if readme.exists() and "<!-- readme-departures:start -->" in readme.read_text():
-        summary = (
-            f"Measured effect of each departure (`bench/departures.py`, {version}, "
-            f"{load_description(first).name}, 4 cm 0.3 Hz circle, {args.duration:g} s): RMS "
-            f"|Δy| [px] over t ≥ {args.duration / 2:g} s of the package default → with that "
-            "one departure switched back to the printed form; **div.**: diverged (details, "
-            f"max errors{', other robots' if len(args.robot) > 1 else ''}: docs/results.md, "
-            "section *Departures*)."
-        )
-        write_section(readme, "readme-departures", summary + "\n\n" + readme_table(by, first))
-    else:
-        print(f"{readme}: no readme-departures markers, README not written", file=sys.stderr)
+    kinds = {DEFAULT.name: "default", PRINTED_ROW.name: "printed", ALL_ROW.name: "all"}
+    run_.write({
+        "robots": [load_description(rb).name for rb in args.robot],
+        "duration_s": args.duration, "settle_s": args.duration / 2, "jobs": args.jobs,
+        "code_changed_during_run": code_fingerprint() != code,
+        "diverge_bound_px": DIVERGE_BOUND_PX, "diverge_end_px": DIVERGE_END_PX,
+        "stop_px": simulate.DIVERGED_PX,
+        "prediction_s": {"config/controller.yaml": prediction(None),
+                         "config/paper_as_printed.yaml": prediction(PRINTED)},
+        "rows": [{"name": r.name, "printed": r.printed, "package": r.package,
+                  "kind": kinds.get(r.name, "departure")} for r in ROWS],
+        "columns": [c for c, _ in COLUMNS],
+        "runs": runs,
+    })  # fmt: skip
     return 0
 
 

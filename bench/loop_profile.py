@@ -1,7 +1,7 @@
 """Where the lockstep loop's CPU goes, per node process and control period (issue 15).
 
     python bench/loop_profile.py [--duration 10] [--runs 1] [--label before] [--no-spy]
-                                 [--baseline TREE] [--demo-option=--X ...] [--out docs/results.md]
+                                 [--baseline TREE] [--demo-option=--X ...] [--out runs/results.md]
 
 Runs ``vtrack demo --duration D`` (lockstep) ``--runs`` times and, while it runs:
 
@@ -30,7 +30,7 @@ compare runs made back to back.
 a process of its own (with ``--baseline TREE`` alternating with N runs of that tree): the
 real-time factor of its loop (``simulate.run``) on CPU time (what it costs) and on wall time
 (what it got on the shared machine, with its CPU share and the load), and where one more
-run's CPU goes (cProfile, own time per module); section ``simulate-profile``.
+run's CPU goes (cProfile, own time per module): docs/data/simulate_speed.json.
 """
 
 from __future__ import annotations
@@ -42,7 +42,6 @@ import json
 import os
 import pstats
 import re
-import shlex
 import shutil
 import signal
 import statistics
@@ -362,8 +361,9 @@ def simulate_runs(tree: Path) -> dict:
     return run
 
 
-def simulate_split() -> str:
-    """Own time per module of one ``vtrack simulate`` loop of this tree under cProfile."""
+def simulate_split() -> list[tuple[str, float]]:
+    """Own time share per module of one ``vtrack simulate`` loop of this tree under cProfile:
+    the twelve largest, as (module, fraction of the total)."""
     from vtrack_ros import simulate
 
     gains, sim = simulate.load_config(None)
@@ -379,63 +379,28 @@ def simulate_split() -> str:
             key = "python" if file != "~" else f"built-in {func.strip('<>')}"
         own[key] += tottime
     total = sum(own.values())
-    rows = sorted(own.items(), key=lambda kv: -kv[1])[:12]
-    table = ["| module | own time share |", "|---|---|"]
-    return "\n".join(table + [f"| `{k}` | {100 * v / total:.1f} % |" for k, v in rows])
+    return [(k, v / total) for k, v in sorted(own.items(), key=lambda kv: -kv[1])[:12]]
 
 
-def simulate_profile(runs: int, baseline: Path | None, note: str, argv: str) -> str:
+def simulate_profile(runs: int, baseline: Path | None, note: str) -> None:
     """``vtrack simulate`` (defaults) ``runs`` times, each loop in a process of its own, runs of
     the baseline tree (if any) alternating with this tree's so both see the same load: their
-    real-time factors on CPU and on wall time; then a cProfile split of this tree's loop.
+    wall and CPU times; then a cProfile split of this tree's loop. Writes
+    docs/data/simulate_speed.json (bench/templates/simulate_speed.py).
 
     The machine is shared: a loop's CPU time is what it costs, its wall time what it got
     (CPU share = CPU / wall, the fraction of a core it ran on), so the CPU figure is the one
     to compare and the wall figure is reported beside it with the share and the load."""
-    from provenance import code_version
+    from results import Run
 
+    run_ = Run("simulate_speed")
     trees = {"this tree": ROOT} | ({"baseline": baseline} if baseline else {})
-    load0, version = load_average(), code_version()
     done: dict[str, list[dict]] = {name: [] for name in trees}
     for _ in range(runs):
         for name, tree in reversed(trees.items()):  # baseline first
             done[name].append(simulate_runs(tree))
-    split = simulate_split()
-    sim = done["this tree"][0]["sim"]
-    table = [
-        "| tree | run | wall s | CPU s | RTF wall | RTF CPU | CPU share | load (1 min) |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
-    lines = []
-    for name, rs in done.items():
-        for i, r in enumerate(rs):
-            table.append(
-                f"| {name} | {i + 1} | {r['wall']:.2f} | {r['cpu']:.2f} | {sim / r['wall']:.1f} "
-                f"| {sim / r['cpu']:.1f} | {100 * r['cpu'] / r['wall']:.0f} % | {r['load']:.1f} |"
-            )
-        wall = statistics.median(r["wall"] for r in rs)
-        cpu = statistics.median(r["cpu"] for r in rs)
-        what = version if name == "this tree" else f"`{baseline}`{f', {note}' if note else ''}"
-        lines.append(
-            f"- {name} ({what}): real-time factor on CPU time **{sim / cpu:.1f}×** (median; best "
-            f"{sim / min(r['cpu'] for r in rs):.1f}×), on wall time {sim / wall:.1f}× (median; "
-            f"the loop ran on {100 * cpu / wall:.0f} % of a core)."
-        )
-    return "\n\n".join([
-        "### `vtrack simulate` loop",
-        f"{machine()}; `python bench/loop_profile.py {argv}`; load average {load0} at the "
-        f"start, {load_average()} at the end. Default settings (3-DOF arm, {sim:g} s circle, "
-        f"plant 1 kHz, controller 100 Hz), {runs} runs of `simulate.run` per tree (the loop; "
-        "imports and file output excluded), each in a process of its own"
-        + (", the two trees alternating so that both see the same load" if baseline else "")
-        + ". The machine is shared: CPU time is what the loop costs, wall time what it got "
-        "(CPU share: the fraction of a core it ran on).",
-        "\n".join(lines),
-        "\n".join(table),
-        "Own time per module of one more run of this tree under cProfile (its overhead "
-        "inflates Python-level calls):",
-        split,
-    ])  # fmt: skip
+    run_.write({"runs": done, "baseline": str(baseline) if baseline else None,
+                "baseline_note": note, "split": simulate_split()})  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -445,9 +410,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--label", default="current", help="section name suffix, e.g. before/after")
     p.add_argument("--no-spy", action="store_true", help="CPU from /proc only (no py-spy)")
     p.add_argument("--demo-option", action="append", default=[], help="passed to vtrack demo")
-    p.add_argument("--out", default=str(ROOT / "docs/results.md"))
+    p.add_argument("--out", default=str(ROOT / "runs/results.md"))  # text, not data
     p.add_argument("--dir", default=str(ROOT / "runs/bench-loop-profile"), help="run dirs")
-    p.add_argument("--simulate", type=int, metavar="N", help="profile vtrack simulate instead")
+    p.add_argument(
+        "--simulate",
+        type=int,
+        metavar="N",
+        help="time N runs of vtrack simulate instead (docs/data/simulate_speed.json)",
+    )
     p.add_argument("--simulate-child", type=int, metavar="N", help=argparse.SUPPRESS)
     p.add_argument(
         "--baseline",
@@ -463,10 +433,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.simulate_child:
         return simulate_child(args.simulate_child)
     if args.simulate:
-        shown_argv = shlex.join(argv if argv is not None else sys.argv[1:])
-        text = simulate_profile(args.simulate, args.baseline, args.baseline_note, shown_argv)
-        print(text)
-        write_section(Path(args.out), "simulate-profile", text)
+        simulate_profile(args.simulate, args.baseline, args.baseline_note)
         return 0
     stamp = time.strftime("%Y%m%d-%H%M%S")
     trees = {args.label: ROOT}

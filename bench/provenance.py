@@ -1,8 +1,9 @@
 """Which code a bench ran on: the commit and the files that differed from it.
 
 Several people change the controller at once; a figure without the code it came from cannot be
-checked. ``code_version()`` gives e.g. ``"commit 33b70e1 + uncommitted changes to
-vtrack_ros/core/controller.py"``.
+checked. ``commit_and_changes()`` gives the HEAD commit (40 hex) and the tracked package and
+config files with uncommitted changes; ``code_version()`` says the same in words, e.g.
+``"commit 33b70e1 + uncommitted changes to vtrack_ros/core/controller.py"``.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ import subprocess
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+CODE = ("vtrack_ros", "sim_bridge", "config")  # what a measurement depends on
 
 
 def _git(*args: str) -> str:
@@ -20,10 +22,16 @@ def _git(*args: str) -> str:
     return out.stdout.strip() if out.returncode == 0 else ""
 
 
+def commit_and_changes() -> tuple[str, list[str]]:
+    """(HEAD's full hash or ``"unknown"``, tracked files of CODE that differ from HEAD)."""
+    head = _git("rev-parse", "HEAD") or "unknown"
+    return head, _git("diff", "--name-only", "HEAD", "--", *CODE).split()
+
+
 def code_version() -> str:
-    """The HEAD commit and the tracked package/config files with uncommitted changes."""
-    head = _git("rev-parse", "--short", "HEAD") or "unknown"
-    dirty = [p for p in _git("diff", "--name-only", "HEAD", "--", "vtrack_ros", "config").split()]
+    """The HEAD commit (short) and the files that differ from it, as a phrase."""
+    head, dirty = commit_and_changes()
+    short = head[:7]
     if not dirty:
-        return f"commit {head}"
-    return f"commit {head} + uncommitted changes to {', '.join(dirty)}"
+        return f"commit {short}"
+    return f"commit {short} + uncommitted changes to {', '.join(dirty)}"

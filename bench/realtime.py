@@ -18,9 +18,9 @@ its own) or ``cpu`` (one busy process per core). Per run, from the demo's summar
 error RMS and max after settling (t ≥ duration / 2), diverged, control periods missed (the
 controller's /vtrack/timing), the achieved real-time factor and the sim time the bridge
 slipped. Success: the demo finished (no node failure), did not diverge, ≤ 2 px RMS.
-Writes the ``realtime`` section of docs/results.md: sub-sections ``realtime-runs`` and
-``realtime-matrix`` (``+NAME`` per ``--config NAME.yaml``), each rewritten only by the
-measurement it holds.
+Writes the ``realtime`` section of runs/results.md (text, not data yet): sub-sections
+``realtime-runs`` and ``realtime-matrix`` (``+NAME`` per ``--config NAME.yaml``), each
+rewritten only by the measurement it holds.
 """
 
 from __future__ import annotations
@@ -238,7 +238,7 @@ def main(argv: list[str] | None = None) -> int:
         help="a demo --config for every run (e.g. other controller gains; repeatable)",
     )
     p.add_argument("--keep", type=Path, help="keep the runs' directories here (default: deleted)")
-    p.add_argument("--out", type=Path, default=ROOT / "docs" / "results.md")
+    p.add_argument("--out", type=Path, default=ROOT / "runs" / "results.md")  # text, not data
     args = p.parse_args(argv)
     modes = [m for m in args.modes.split(",") if m]
     if set(modes) - set(MODES):

@@ -1,16 +1,38 @@
-"""Where the benches put their output: sections of docs/results.md between markers.
+"""Where the benches put their output: one JSON file per result, docs/data/NAME.json.
 
-``write_section(path, "speed", text)`` replaces what lies between ``<!-- speed:start -->``
-and ``<!-- speed:end -->`` (or appends the section), so each bench rewrites only its own
-part; ``machine()`` says on what and under which load a bench ran.
+A bench measures and writes data; bench/render.py turns the data into text (bench/templates/)
+wherever README.md or docs/*.md holds ``<!-- render:NAME -->`` … ``<!-- /render:NAME -->``.
+
+    run = Run("accuracy_ur5", template="accuracy")   # at the start: date, load, commit
+    ...                                              # measure
+    run.write({"robot": "ur5", "rows": rows})        # at the end: load, wall, the file
+
+The file holds the record render.py and the templates read::
+
+    {"name", "template", "command", "date", "machine": {"cpu", "cores"},
+     "load": {"start", "end"}, "wall_s", "commit", "changed": [files], "data": {...}}
+
+``command`` is how the bench was started (relative to the repository), so that
+``python bench/render.py --run NAME`` can rerun it. Numbers in ``data`` are stored as
+measured; the templates round them.
 """
 
 from __future__ import annotations
 
+import json
+import math
 import os
 import platform
+import shlex
+import sys
+import time
 from datetime import UTC, datetime
 from pathlib import Path
+from typing import Any
+
+from provenance import ROOT, commit_and_changes
+
+DATA = ROOT / "docs" / "data"
 
 
 def cpu_name() -> str:
@@ -30,15 +52,80 @@ def load_average() -> str:
 
 
 def machine() -> str:
-    """UTC date and time, CPU, core count: the header line of a section."""
+    """UTC date and time, CPU, core count, as a phrase."""
     now = datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC")
     return f"{now}, {cpu_name()}, {os.cpu_count()} cores"
 
 
+def invocation() -> str:
+    """This process's command line as a user would type it in the repository."""
+    script = Path(sys.argv[0]).resolve()
+    shown = script.relative_to(ROOT) if script.is_relative_to(ROOT) else script
+    return shlex.join(["python", str(shown), *sys.argv[1:]])
+
+
+def plain(value: Any) -> Any:
+    """``value`` as JSON can hold it: numpy scalars and arrays to numbers and lists, NaN and
+    infinities to None (a figure the bench could not measure)."""
+    if isinstance(value, dict):
+        return {str(k): plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [plain(v) for v in value]
+    if hasattr(value, "tolist"):  # numpy scalar or array
+        return plain(value.tolist())
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+class Run:
+    """One bench run: what it ran on, from its start to the data file it writes."""
+
+    def __init__(self, name: str, template: str | None = None, command: str | None = None):
+        self.name, self.template = name, template or name
+        self.command = command or invocation()
+        self.date = datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC")
+        self.load_start = load_average()
+        self.commit, self.changed = commit_and_changes()
+        self._t0 = time.monotonic()
+
+    def elapsed(self) -> float:
+        """Wall seconds since the start of the run."""
+        return time.monotonic() - self._t0
+
+    def record(self, data: dict[str, Any]) -> dict[str, Any]:
+        """The whole record of this run with ``data``, as written to its file."""
+        return {
+            "name": self.name,
+            "template": self.template,
+            "command": self.command,
+            "date": self.date,
+            "machine": {"cpu": cpu_name(), "cores": os.cpu_count()},
+            "load": {"start": self.load_start, "end": load_average()},
+            "wall_s": round(self.elapsed(), 1),
+            "commit": self.commit,
+            "changed": self.changed,
+            "data": plain(data),
+        }
+
+    def write(self, data: dict[str, Any], directory: Path = DATA) -> Path:
+        """Write docs/data/NAME.json; returns its path."""
+        path = directory / f"{self.name}.json"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        text = json.dumps(self.record(data), indent=1, ensure_ascii=False, allow_nan=False)
+        path.write_text(text + "\n")
+        print(f"wrote {path.relative_to(ROOT) if path.is_relative_to(ROOT) else path}")
+        return path
+
+
 def write_section(path: Path, name: str, text: str) -> None:
-    """Put ``text`` between the ``name`` markers of the file at ``path`` (created if needed)."""
+    """Put ``text`` between ``<!-- name:start -->`` and ``<!-- name:end -->`` of the file at
+    ``path`` (appended if they are missing). For the benches that still write text, not data
+    (realtime, speed, chain_floor, loop_profile's demo profile): test/test_render.py fails on
+    the figures such a section holds in README.md or docs/*.md, so give them a file of their
+    own (``--out``) until the bench writes data with :class:`Run`."""
     start, end = f"<!-- {name}:start -->", f"<!-- {name}:end -->"
-    old = path.read_text() if path.exists() else "# Results\n\n"
+    old = path.read_text() if path.exists() else ""
     block = f"{start}\n{text}\n{end}"
     if start in old and end in old:
         new = old[: old.index(start)] + block + old[old.index(end) + len(end) :]

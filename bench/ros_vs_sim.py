@@ -1,15 +1,14 @@
 """The full ROS stack against the ROS-free simulator on the same runs (issue 7).
 
-    python bench/ros_vs_sim.py [--robot NAME|FILE.yaml] [--duration 20] [--out docs/results.md]
-                               [--runs runs/bench-ros]
+    python bench/ros_vs_sim.py [--robot NAME|FILE.yaml] [--duration 20] [--runs runs/bench-ros]
 
 For the paper's controller and kinematic IBVS on the 0.3 Hz circle and the figure-eight,
 runs ``vtrack demo`` (lockstep: PyBullet bridge, rendered camera, vision, controller and
 recorder as processes) and ``vtrack simulate`` (the same core in one loop, ideal
 projection, midpoint (RK2) plant at 1 kHz) with the same duration, settle time (half the run), gains
-(config/controller.yaml) and target motion, and prints the RMS and max image error after
-settling of both and their difference; writes the table between the ``ros_vs_sim`` markers
-(``ros_vs_sim_NAME`` for a robot other than the default arm3dof).
+(config/controller.yaml) and target motion, and writes the RMS and max image error after
+settling of both to docs/data/ros_vs_sim.json (``ros_vs_sim_NAME.json`` for a robot other
+than the default arm3dof; bench/templates/ros_vs_sim.py makes the table).
 """
 
 from __future__ import annotations
@@ -26,7 +25,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from demo_run import run_demo, shown  # noqa: E402
-from results import load_average, machine, write_section  # noqa: E402
+from results import Run  # noqa: E402
 
 from vtrack_ros.core.description import load_description  # noqa: E402
 
@@ -45,67 +44,33 @@ def simulate(
     return json.loads((out / "summary.json").read_text())
 
 
-def num(x: float | None, digits: int = 3) -> str:
-    return "—" if x is None else f"{x:.{digits}f}"
-
-
-def diff(a: float | None, b: float | None) -> str:
-    return "—" if a is None or b is None else f"{a - b:+.3f}"
-
-
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--robot", default="arm3dof", help="NAME (config/robots/) or FILE.yaml")
     p.add_argument("--duration", type=float, default=20.0, help="sim s per run")
-    p.add_argument("--out", default=str(ROOT / "docs/results.md"))
     p.add_argument("--runs", default=str(ROOT / "runs/bench-ros"), help="run directories")
     args = p.parse_args(argv)
     runs = Path(args.runs).resolve() / time.strftime("%Y%m%d-%H%M%S")
-    t0, load0 = time.perf_counter(), load_average()
-    rows, worst = [], 0.0
+    robot = load_description(args.robot).name
+    run_ = Run("ros_vs_sim" + ("" if robot == "arm3dof" else f"_{robot}"), template="ros_vs_sim")
+    keep = ("image_error_rms_px", "image_error_max_px", "diverged", "recording_complete",
+            "real_time_factor")  # fmt: skip
+    rows = []
     for controller, trajectory in CASES:
         name = f"{controller}-{trajectory}"
-        print(f"[{time.perf_counter() - t0:4.0f} s] {name} ...", file=sys.stderr, flush=True)
+        print(f"{name} ...", file=sys.stderr, flush=True)
         timing = ["--duration", f"{args.duration:g}", "--settle", f"{args.duration / 2:g}"]
         options = ["--robot", args.robot, "--controller", controller, "--trajectory", trajectory]
         options += timing
         ros, _, status = run_demo(runs / f"{name}-ros", options)
         sim = simulate(runs / f"{name}-sim", controller, trajectory, args.duration, args.robot)
-        ros = ros or {}
-        r_rms, r_max = ros.get("image_error_rms_px"), ros.get("image_error_max_px")
-        s_rms, s_max = sim["image_error_rms_px"], sim["image_error_max_px"]
-        if r_rms is not None and s_rms:
-            worst = max(worst, abs(r_rms - s_rms) / s_rms)
-        rows.append(
-            f"| {controller} | {trajectory} | {num(r_rms)} | {num(r_max, 2)} | {num(s_rms)} | "
-            f"{num(s_max, 2)} | {diff(r_rms, s_rms)} | {diff(r_max, s_max)} | "
-            f"{'yes' if ros.get('diverged') else 'no' if ros else f'no result (exit {status})'}"
-            f" / {'yes' if sim['diverged'] else 'no'} | {ros.get('recording_complete', '—')} | "
-            f"{num(ros.get('real_time_factor'), 2)} |"
-        )
-    wall = time.perf_counter() - t0
-    robot = load_description(args.robot).name
-    text = "\n".join([
-        f"## ROS stack vs ROS-free simulator ({robot})",
-        "",
-        f"{machine()}; `python bench/ros_vs_sim.py --robot {robot}` took {wall:.0f} s wall; "
-        f"load average (1/5/15 min) {load0} at the start, {load_average()} at the end. Each run "
-        f"{args.duration:g} s, errors over t ≥ {args.duration / 2:g} s. ROS: `vtrack demo` in "
-        "lockstep (PyBullet arm, rendered 640x400 camera, vision node, controller node); "
-        "ROS-free: `vtrack simulate` (ideal projection, midpoint plant at 1 kHz); same gains "
-        f"(config/controller.yaml) and target motion. Runs in `{shown(runs)}`.",
-        "",
-        "| controller | target | ROS RMS px | ROS max px | ROS-free RMS px | ROS-free max px "
-        "| Δ RMS px | Δ max px | diverged ROS / ROS-free | ROS bag complete "
-        "| ROS real-time factor (lockstep, start-up excluded) |",
-        "|" + "---|" * 11,
-        *rows,
-        "",
-        f"Largest relative RMS difference: {100 * worst:.0f} % (Δ = ROS − ROS-free; issue 11's "
-        "goal: within 10 %).",
-    ])  # fmt: skip
-    print(text)
-    write_section(Path(args.out), "ros_vs_sim" + ("" if robot == "arm3dof" else f"_{robot}"), text)
+        rows.append({
+            "controller": controller, "trajectory": trajectory, "ros_exit": status,
+            "ros": None if ros is None else {k: ros.get(k) for k in keep},
+            "sim": {k: sim.get(k) for k in keep},
+        })  # fmt: skip
+    run_.write({"robot": robot, "duration_s": args.duration, "settle_s": args.duration / 2,
+                "runs_dir": shown(runs), "rows": rows})  # fmt: skip
     return 0
 
 

@@ -1,7 +1,7 @@
 """Speed figures of issue 7, one command: ``python bench/speed.py``.
 
     python bench/speed.py [--steps 2000] [--frames 300] [--repeat 3] [--demo 20]
-                          [--jitter 60] [--out docs/results.md] [--runs runs/bench-speed]
+                          [--jitter 60] [--out runs/results.md] [--runs runs/bench-speed]
 
 Prints and writes into the results file (between the ``speed`` markers), with the date, the
 CPU and the load average at the start and the end (other programs share the machine, so
@@ -221,7 +221,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--bridge", type=float, default=5.0, help="sim s per bridge RTF run")
     p.add_argument("--demo", type=float, default=20.0, help="sim s of the lockstep demo")
     p.add_argument("--jitter", type=float, default=60.0, help="s of the realtime demo")
-    p.add_argument("--out", default=str(ROOT / "docs/results.md"))
+    p.add_argument("--out", default=str(ROOT / "runs/results.md"))  # text, not data
     p.add_argument("--runs", default=str(ROOT / "runs/bench-speed"), help="demo out dirs")
     args = p.parse_args(argv)
     os.environ.setdefault("ROS_DOMAIN_ID", str(200 + os.getpid() % 30))
