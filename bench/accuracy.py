@@ -1,4 +1,4 @@
-"""Accuracy and robustness tables of the ROS-free simulator (issues 7, 11 and 13).
+"""Accuracy and robustness tables of the ROS-free simulator.
 
     python bench/accuracy.py [--robot NAME|FILE.yaml] [--jobs 2] [--duration 20]
                              [--part all|matrix|robustness]
@@ -7,7 +7,7 @@
 reference cell (4 cm, 0.3 Hz circle at 0.45 m; exact parameters; x̂(0) at the true depth;
 ideal measurement), for every controller (section ``accuracy``).
 
-``robustness`` (issue 13, section ``robustness``): a plant that is not the model (per-parameter
+``robustness`` (section ``robustness``): a plant that is not the controller's model (per-parameter
 errors up to 30 %, Coulomb friction 0.02 N m, 16-bit encoder with the velocity differentiated
 from it) over 5 seeds, per seed, and each effect alone; and where the observer matters: x̂(0)
 off the ray or at the wrong depth, a target approaching and receding, low λ, paper against
@@ -69,7 +69,7 @@ MOVING = {
 }
 
 
-# issue 13: the plant that is not the model (5 seeds of parameter errors)
+# a plant that is not the controller's model (5 seeds of parameter errors)
 PLANT_ERROR = {"param_error": 0.3, "coulomb": 0.02, "encoder_bits": 16,
                "velocity_source": "differentiated"}  # fmt: skip
 PLANT_SEEDS = range(5)

@@ -1,4 +1,4 @@
-"""What each departure of the package from the paper as printed does (issue 13).
+"""What each departure of the package from the paper as printed does.
 
     python bench/departures.py [--robot arm3dof [ur5 ...]] [--jobs 2] [--duration 20]
 

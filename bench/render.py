@@ -59,7 +59,7 @@ def provenance(record: dict) -> str:
     """The line under every block: data file, command, date, machine, load, commit."""
     m, load_ = record["machine"], record["load"]
     changed = record.get("changed") or []
-    code = f"commit {record['commit'][:7]}"
+    code = f"commit {record['commit'][:10]}"
     if changed:
         code += f" + uncommitted changes to {', '.join(changed)}"
     return (

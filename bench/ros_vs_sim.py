@@ -1,4 +1,4 @@
-"""The full ROS stack against the ROS-free simulator on the same runs (issue 7).
+"""The full ROS stack against the ROS-free simulator on the same runs.
 
     python bench/ros_vs_sim.py [--robot NAME|FILE.yaml] [--duration 20] [--runs runs/bench-ros]
 

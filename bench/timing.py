@@ -1,4 +1,4 @@
-"""How much delay the loop tolerates (issue 12), in the ROS-free simulator (lockstep).
+"""How much delay the loop tolerates, in the ROS-free simulator (lockstep).
 
     python bench/timing.py [--jobs 2] [--duration 20] [--seeds 5]
 
@@ -8,9 +8,9 @@ after its sample (0, 5, 10, 12, 15, 20 ms), camera latency 0, 1, 2 frames, and t
 or half a period (a random phase of each tick, uniform in [0, 5 ms], added to the delay); exact
 and 0.5× parameters. Runs without jitter are deterministic (one run); with
 jitter, ``--seeds`` seeds. A run succeeds when it did not diverge and its image error after
-settling (t ≥ duration / 2) is ≤ 2 px RMS. The realtime rows of issue 12's matrix (the ROS
-bridge on the wall clock) are not here. Writes docs/data/timing.json (bench/templates/timing.py
-makes its table and goals).
+settling (t ≥ duration / 2) is ≤ 2 px RMS. The realtime rows of the matrix (the ROS bridge
+on the wall clock) are bench/realtime.py's. Writes docs/data/timing.json
+(bench/templates/timing.py makes its table and goals).
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from results import Run
 
 from vtrack_ros.simulate import SimSettings, load_config, run
 
-DELAYS = (0.0, 0.005, 0.01, 0.012, 0.015, 0.02)  # s: issue 12's, and 12, 15 ms for the edge
+DELAYS = (0.0, 0.005, 0.01, 0.012, 0.015, 0.02)  # s: 0-20 ms, with 12, 15 ms to find the edge
 LATENCIES = (0, 1, 2)  # frames (control periods)
 JITTER = 0.005  # s
 PARAM_SCALES = (1.0, 0.5)

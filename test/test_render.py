@@ -61,6 +61,13 @@ SETTINGS: dict[str, tuple[str, ...]] = {
         "in fragments of 64 kB",
         "more than two cores give at 3×",
     ),
+    "docs/demo.md": (
+        "# 12 s circle",
+        "wall clock (<= 1x)",
+        "wall clock at ≤ 1× on sim time",
+        "the demo waits (≤ 2 s)",
+        "SIGKILL after 10 s",
+    ),
     "docs/sim_bridge.md": (
         "holds them still over 2 s",
         "`physics_rate` (1 kHz default)",
@@ -119,12 +126,15 @@ def typed_figures(text: str, allowed: tuple[str, ...] = ()) -> list[str]:
     ]
 
 
+# a hexadecimal word of 7-40 digits with a letter and a digit; one of decimal digits only
+# (a short hash may be) counts when "commit" names it, since docs are full of plain numbers
 HEX = re.compile(r"(?<![\w/.-])(?=[0-9a-f]*[a-f])(?=[0-9a-f]*\d)[0-9a-f]{7,40}(?![\w/-])")
+DECIMAL_HASH = re.compile(r"\bcommits? (\d{7,40})(?![\w/.-])")
 
 
 def cited_commits(text: str) -> set[str]:
-    """Every 7–40 digit hexadecimal word (with a letter and a digit) of ``text``."""
-    return set(HEX.findall(text))
+    """Every commit hash ``text`` cites."""
+    return set(HEX.findall(text)) | set(DECIMAL_HASH.findall(text))
 
 
 def missing_commits(commits: set[str], repo: Path = ROOT) -> list[str]:
@@ -274,6 +284,7 @@ def test_a_commit_that_does_not_exist_is_caught():
     head = subprocess.run(
         ["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True
     ).stdout.strip()
-    cited = cited_commits(f"measured on commit {head}, and on commit f4d878a (run 0.1464803)")
-    assert cited == {head, "f4d878a"}
-    assert missing_commits(cited) == ["f4d878a"]
+    text = f"measured on commit {head}, and on commit f4d878a (run 0.1464803, 1201 messages)"
+    cited = cited_commits(text + ", commit 1234567")
+    assert cited == {head, "f4d878a", "1234567"}
+    assert missing_commits(cited) == ["1234567", "f4d878a"]
