@@ -25,7 +25,7 @@ import render  # noqa: E402  (bench/ is not a package)
 # before its number
 _NUM = r"[−+-]?\d+(?:\.\d+)?(?:e[−-]?\d+)?"
 _UNIT = (
-    r"px/s²|px/s|px|ms|µs|us|ns|min|s|kHz|MHz|Hz|fps|frames/s|rad/s|rad|deg|°|m/s²|m/s|km|cm"
+    r"px/s²|px/s|px|ms|µs|μs|us|ns|min|s|kHz|MHz|Hz|fps|frames/s|rad/s|rad|deg|°|m/s²|m/s|km|cm"
     r"|mm|N\s?m|N·m|Nm|N|m|kg|g|%|×|x|KiB|MiB|GiB|kB|MB|GB"
 )
 FIGURE = re.compile(
@@ -36,7 +36,8 @@ FIGURE = re.compile(
 # Figures with a unit that are settings, not measurements: a default, a test's input, a
 # physical constant of the model. Each entry is the exact text around the figure in that file;
 # a figure outside a rendered block must lie inside one of its file's entries, and every entry
-# must still occur (so the list cannot outlive its text). A measurement goes to a bench's data.
+# must occur exactly once there (so the list cannot outlive its text, nor cover a second place).
+# A measurement goes to a bench's data.
 SETTINGS: dict[str, tuple[str, ...]] = {
     "README.md": (
         "(default: 0.45 m along the optical axis",
@@ -189,10 +190,15 @@ def test_no_figure_with_a_unit_is_typed_outside_a_rendered_block():
     assert not found, f"measured figures typed by hand (put them in a bench's data): {found}"
 
 
-def test_every_setting_allowance_still_occurs():
-    texts = all_texts()
-    stale_ = [(f, a) for f, allowed in SETTINGS.items() for a in allowed if a not in texts[f]]
-    assert not stale_, f"allowances whose text is gone (remove them): {stale_}"
+def test_every_setting_allowance_occurs_once():
+    """An allowance covers one place: gone, it is stale; twice, it could cover a measurement
+    typed with the same words elsewhere."""
+    texts = {name: outside_blocks(text) for name, text in all_texts().items()}
+    wrong = [
+        (f, a, texts[f].count(a)) for f, allowed in SETTINGS.items() for a in allowed
+        if texts[f].count(a) != 1
+    ]  # fmt: skip
+    assert not wrong, f"allowances not found exactly once (file, text, count): {wrong}"
 
 
 def test_every_cited_commit_is_in_the_history():
@@ -250,6 +256,7 @@ def test_a_block_without_data_is_an_error_naming_it(copy: Path):
         "at 50x real time",
         "21.6× on CPU",
         "90 µs a step",
+        "90 μs (Greek mu)",
         "a peak of 0.45 N m",
         "RTF 1.50",
         "real-time factor 2",

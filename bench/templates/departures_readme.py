@@ -29,6 +29,7 @@ def render(record: dict) -> str:
         f"Measured effect of each departure on {robot} (4 cm 0.3 Hz circle, "
         f"{d['duration_s']:g} s): RMS |Δy| [px] over t ≥ {d['settle_s']:g} s of the package "
         "default → with that one departure switched back to the printed form; **div.**: "
-        f"diverged (details, max errors{others}: docs/results.md, section *Departures*)."
+        f"diverged (details, max errors{others}: docs/results.md, section *Departures from the "
+        "paper*)."
     )
     return fill(intro) + "\n\n" + "\n".join(lines)
