@@ -18,9 +18,8 @@ its own) or ``cpu`` (one busy process per core). Per run, from the demo's summar
 error RMS and max after settling (t ≥ duration / 2), diverged, control periods missed (the
 controller's /vtrack/timing), the achieved real-time factor and the sim time the bridge
 slipped. Success: the demo finished (no node failure), did not diverge, ≤ 2 px RMS.
-Writes the ``realtime`` section of runs/results.md (text, not data yet): sub-sections
-``realtime-runs`` and ``realtime-matrix`` (``+NAME`` per ``--config NAME.yaml``), each
-rewritten only by the measurement it holds.
+Writes docs/data/realtime_runs.json or realtime_matrix.json (``+NAME`` per ``--config
+NAME.yaml``); bench/templates/realtime.py makes the tables.
 """
 
 from __future__ import annotations
@@ -37,8 +36,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from provenance import code_version
-from results import load_average, machine, write_section
+from results import Run
 
 ROOT = Path(__file__).resolve().parent.parent
 MODES = ("sync", "timer")
@@ -157,72 +155,6 @@ def bridge_config(path: Path, delay: float, latency: int) -> Path:
     return path
 
 
-def _num(v: float | None, fmt: str) -> str:
-    return "—" if v is None else format(v, fmt)
-
-
-def runs_table(rows: list[dict[str, Any]]) -> str:
-    lines = [
-        "| mode | run | RMS px | max px | diverged | periods missed | RTF | slipped s | "
-        "load (1 min) | note |",
-        "|---|---|---|---|---|---|---|---|---|---|",
-    ]
-    for r in rows:
-        lines.append(
-            f"| {r['mode']} | {r['run'] + 1} | "
-            f"{_num(r['rms'], '.3f')} | {_num(r['max'], '.3f')} | {r['diverged']} | "
-            f"{_num(r['missed'], 'd')} | {_num(r['rtf'], '.3f')} | {_num(r['slipped'], '.3f')} | "
-            f"{r['load1']:.1f} | {r['failure'] or ''} |"
-        )
-    return "\n".join(lines)
-
-
-def success_line(rows: list[dict[str, Any]], key: str = "mode") -> str:
-    parts = []
-    for mode in MODES:
-        sel = [r for r in rows if r[key] == mode]
-        if sel:
-            parts.append(f"{mode} {sum(r['ok'] for r in sel)} of {len(sel)}")
-    return "Success (not diverged, ≤ 2 px RMS after settling): " + ", ".join(parts) + "."
-
-
-def matrix_table(rows: list[dict[str, Any]]) -> str:
-    lines = [
-        "| mode | actuation delay ms | latency frames | success | RMS px | max px | missed | RTF |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
-    cells: dict[tuple, list[dict[str, Any]]] = {}
-    for r in rows:
-        cells.setdefault((r["mode"], r["delay"], r["latency"]), []).append(r)
-    for (mode, delay, latency), sel in cells.items():
-
-        def span(key: str, fmt: str, sel=sel) -> str:
-            vals = [r[key] for r in sel if r[key] is not None]
-            if not vals:
-                return "—"
-            lo, hi = min(vals), max(vals)
-            return format(lo, fmt) if lo == hi else f"{format(lo, fmt)}–{format(hi, fmt)}"
-
-        lines.append(
-            f"| {mode} | {1e3 * delay:g} | {latency} | {sum(r['ok'] for r in sel)}/{len(sel)} | "
-            f"{span('rms', '.3g')} | {span('max', '.3g')} | {span('missed', 'd')} | "
-            f"{span('rtf', '.2f')} |"
-        )
-    return "\n".join(lines)
-
-
-def ensure_subsection(path: Path, name: str) -> None:
-    """An empty sub-section ``name`` at the end of the ``realtime`` section, if missing."""
-    text = path.read_text() if path.exists() else ""
-    if f"<!-- {name}:start -->" in text:
-        return
-    start, end = "<!-- realtime:start -->", "<!-- realtime:end -->"
-    inner = "## Real time under load (bench/realtime.py)"
-    if start in text and end in text:
-        inner = text[text.index(start) + len(start) : text.index(end)].strip("\n")
-    write_section(path, "realtime", f"{inner}\n<!-- {name}:start -->\n<!-- {name}:end -->")
-
-
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--runs", type=int, default=10, help="runs per mode (default 10)")
@@ -238,15 +170,16 @@ def main(argv: list[str] | None = None) -> int:
         help="a demo --config for every run (e.g. other controller gains; repeatable)",
     )
     p.add_argument("--keep", type=Path, help="keep the runs' directories here (default: deleted)")
-    p.add_argument("--out", type=Path, default=ROOT / "runs" / "results.md")  # text, not data
     args = p.parse_args(argv)
     modes = [m for m in args.modes.split(",") if m]
     if set(modes) - set(MODES):
         p.error(f"--modes: one of {MODES}")
     duration = args.duration or (10.0 if args.matrix else 15.0)
 
-    header_load, version = load_average(), code_version()  # others change the code meanwhile
-    wall = time.monotonic()
+    # one data file per kind of measurement and set of --config files
+    name = "realtime_" + ("matrix" if args.matrix else "runs")
+    name += "".join(f"+{Path(c).stem}" for c in args.config)
+    run_ = Run(name, template="realtime")
     tmp = None if args.keep else tempfile.TemporaryDirectory(prefix="vtrack-realtime-")
     workdir = args.keep or Path(tmp.name)
     workdir.mkdir(parents=True, exist_ok=True)
@@ -278,33 +211,14 @@ def main(argv: list[str] | None = None) -> int:
             tmp.cleanup()
 
     rows.sort(key=lambda r: MODES.index(r["mode"]))
-    load_text = {
-        "none": "no load of its own (other work on the machine)",
-        "demo": f"a lockstep `vtrack demo` beside each run ({load.demos} started)",
-        "cpu": f"{os.cpu_count()} busy processes (one per core)",
-    }[args.load]
-    cmd = "python bench/realtime.py " + " ".join(argv if argv is not None else sys.argv[1:])
-    text = (
-        f"{machine()}, {version} at the start; load average {header_load} at the start, "
-        f"{load_average()} at the end; {time.monotonic() - wall:.0f} s wall. `{cmd}`: "
-        f"`vtrack demo --realtime --duration {duration:g}`, background: {load_text}. "
-        f"Errors over t ≥ {duration / 2:g} s; RTF: the achieved real-time factor."
-    )
-    for c in args.config:  # what a --config set, since its file may not be kept
-        text += f" `{Path(c).name}`: `{json.dumps(yaml.safe_load(Path(c).read_text()))}`."
-    if args.matrix:
-        body = (
-            f"{text} Matrix: bridge `actuation_delay` × `image.latency_frames`, "
-            f"{args.seeds} seed(s) a cell.\n\n{matrix_table(rows)}\n\n{success_line(rows)}"
-        )
-    else:
-        body = f"{text}\n\n{runs_table(rows)}\n\n{success_line(rows)}"
-    # one sub-section per kind of measurement and set of --config files
-    name = "realtime-" + ("matrix" if args.matrix else "runs")
-    name += "".join(f"+{Path(c).stem}" for c in args.config)
-    ensure_subsection(args.out, name)
-    write_section(args.out, name, body)
-    print(success_line(rows))
+    run_.write({
+        "matrix": args.matrix, "duration_s": duration, "settle_s": duration / 2,
+        "seeds": args.seeds, "load": args.load, "load_demos": load.demos,
+        "cores": os.cpu_count(), "success_rms_px": SUCCESS_RMS_PX, "modes": list(MODES),
+        # what a --config set, since its file may not be kept
+        "configs": {Path(c).name: yaml.safe_load(Path(c).read_text()) for c in args.config},
+        "rows": rows,
+    })  # fmt: skip
     return 0
 
 

@@ -100,6 +100,12 @@ def block_names(text: str) -> list[str]:
     return [m[2] for m in BLOCK.finditer(text)]
 
 
+def block_names_same(old: str, new: str) -> set[str]:
+    """The blocks whose text is the same in ``old`` and ``new``."""
+    before = {m[2]: m[3] for m in BLOCK.finditer(old)}
+    return {m[2] for m in BLOCK.finditer(new) if before.get(m[2]) == m[3]}
+
+
 def stale(root: Path = ROOT, data: Path = DATA) -> list[str]:
     """``FILE: block NAME`` for every block whose text is not its data's (empty: all fresh)."""
     out = []
@@ -143,8 +149,9 @@ def main(argv: list[str] | None = None) -> int:
             text = doc.read_text()
             new = render_text(text)
             if new != text:
+                changed = [k for k in block_names(text) if k not in block_names_same(text, new)]
                 doc.write_text(new)
-                print(f"rendered {doc.relative_to(ROOT)}: {', '.join(block_names(text))}")
+                print(f"rendered {doc.relative_to(ROOT)}: {', '.join(changed)}")
     except RenderError as e:
         print(f"render: {e}", file=sys.stderr)
         return 2
