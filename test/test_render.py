@@ -51,7 +51,7 @@ SETTINGS: dict[str, tuple[str, ...]] = {
         "with SIGSTOP for 0.3 s)",
         "(0.2 s)",
         "`joint_state_timeout` (0.1 s)",
-        "(the bridge's is 0.25 s)",
+        "(the bridge's `command_timeout` is 0.5 s)",
         "wall seconds (1 s)",
         "(section *Accuracy per arm*, 0.5× cell)",
         "run the loop at 1× the bridge",
@@ -71,6 +71,7 @@ SETTINGS: dict[str, tuple[str, ...]] = {
     ),
     "docs/sim_bridge.md": (
         "holds them still over 2 s",
+        "critically damped at ω = 2π·5 rad/s",
         "`physics_rate` (1 kHz default)",
         "the control period (10 ms default:",
         "I_a = J_r N² (0.01 kg m² per",
