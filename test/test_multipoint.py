@@ -320,3 +320,20 @@ def test_closed_loop_holds_the_marker_and_beats_kinematic_ibvs():
     assert paper["roll_rms_rad"] < 3e-5  # measured 1.4e-5 rad
     assert 2 * paper["point_rms_px"] < alone["point_rms_px"] < 1.7  # measured 0.849 px
     assert ibvs["point_rms_px"] > 10 * alone["point_rms_px"]  # measured 18.3 px
+
+
+def test_vtrack_simulate_runs_the_marker_target(capsys, tmp_path):
+    """`vtrack simulate --target marker` runs the marker loop and prints its errors; a law the
+    marker loop does not have is refused in one line."""
+    from vtrack_ros.simulate import main
+
+    argv = ["--robot", "ur5", "--target", "marker", "--trajectory", "approach"]
+    assert main([*argv, "--duration", "1.5", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "paper on approach (ur5, marker of 4 points): RMS" in out
+    assert (tmp_path / "summary.json").is_file()
+    assert main([*argv, "--controller", "no_observer", "--duration", "0.1"]) == 2
+    assert (
+        "error: --target marker runs --controller paper or kinematic_ibvs"
+        in capsys.readouterr().out
+    )

@@ -367,8 +367,14 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--robot", default="arm3dof", help="NAME (config/robots/) or FILE.yaml")
     p.add_argument("--controller", choices=CONTROLLER_TYPES, default="paper")
     p.add_argument(
-        "--trajectory", default="circle", help="static|circle|figure8|random|steps|FILE.csv"
-    )
+        "--trajectory", default="circle",
+        help="static|circle|figure8|random|steps|approach|FILE.csv",
+    )  # fmt: skip
+    p.add_argument(
+        "--target", choices=("point", "marker"), default="point",
+        help="point: one feature point; marker: the 4 corners of a square marker held by the "
+        "N-point law (core/marker_loop.py; --controller paper or kinematic_ibvs)",
+    )  # fmt: skip
     p.add_argument("--trajectory-relative", action="store_true", help="CSV gives offsets")
     p.add_argument("--amplitude", type=float, default=0.04, help="m")
     p.add_argument("--frequency", type=float, default=0.3, help="Hz")
@@ -429,6 +435,8 @@ def main(argv: list[str] | None = None) -> int:
             relative=args.trajectory_relative,
         )
         make_trajectory(spec)
+        if args.target == "marker":
+            return marker_main(args, gains, spec)
         settings = replace(
             SimSettings(**sim),
             robot=args.robot,
@@ -472,4 +480,32 @@ def main(argv: list[str] | None = None) -> int:
     if args.out:
         result.save(Path(args.out))
         print(f"wrote {args.out}/summary.json and timeseries.npz")
+    return 1 if s["diverged"] else 0
+
+
+def marker_main(args: argparse.Namespace, gains: Gains, spec: TrajectorySpec) -> int:
+    """`vtrack simulate --target marker`: one run of :func:`run_marker` (the ideal
+    measurement of the marker loop: the options of the plant, the timing and the image do
+    not apply to it), its summary printed and with ``--out`` written to summary.json."""
+    from vtrack_ros.core.marker_loop import MarkerSettings, run_marker
+
+    laws = {"paper": "paper", "kinematic_ibvs": "ibvs_constant"}
+    if args.controller not in laws:
+        raise ValueError(f"--target marker runs --controller {' or '.join(laws)}")
+    settle = args.duration / 2 if args.settle is None else args.settle
+    settings = MarkerSettings(
+        robot=args.robot, law=laws[args.controller], trajectory=spec,
+        param_scale=args.param_scale, duration=args.duration, settle=settle,
+    )  # fmt: skip
+    s = run_marker(settings, gains).summary
+    print(
+        f"{s['law']} on {s['trajectory']} ({s['robot']}, marker of {s['points']} points): "
+        f"RMS {s['point_rms_px']:.3f} px over the points, distance {s['distance_rms_m'] * 1e3:.3f}"
+        f" mm RMS, roll {math.degrees(s['roll_rms_rad']):.4f}° RMS (t ≥ {settle:g} s)"
+        + (", DIVERGED" if s["diverged"] else "")
+    )
+    if args.out:
+        Path(args.out).mkdir(parents=True, exist_ok=True)
+        (Path(args.out) / "summary.json").write_text(json.dumps(s, indent=2) + "\n")
+        print(f"wrote {args.out}/summary.json")
     return 1 if s["diverged"] else 0
