@@ -11,7 +11,7 @@ docs/data/multipoint.json (bench/results.py), rendered into docs/multipoint.md.
 from __future__ import annotations
 
 import argparse
-from dataclasses import asdict
+from dataclasses import asdict, replace
 
 from results import Run
 
@@ -37,7 +37,7 @@ def main() -> None:
     runs = []
     for robot in args.robots:
         for name, changes in ROWS:
-            s = run_marker(MarkerSettings(**{**asdict(base), "robot": robot, **changes})).summary
+            s = run_marker(replace(base, robot=robot, **changes)).summary
             print(f"{robot}: {name}: {s['point_rms_px']:.3f} px", flush=True)
             runs.append({"row": name, **s})
     spec = base.trajectory
