@@ -80,7 +80,8 @@ def run_marker(s: MarkerSettings, gains: Gains | None = None) -> MarkerResult:
     d = gains.nominal_depth if s.distance is None else s.distance
     model_points = marker.square_corners(s.side) if s.points == 4 else np.zeros((1, 3))
     y_d = marker.desired_pixels(camera, model_points, d)
-    options = ControllerOptions(torque_limit=model.effort_limit)
+    kind = "paper" if s.law == "paper" else "kinematic_ibvs"
+    options = ControllerOptions(kind, torque_limit=model.effort_limit)
     args = (model, camera, gains, options, model.phi * s.param_scale, y_d)
     if s.law == "paper":
         known = model_points if s.points >= 4 else None

@@ -10,7 +10,7 @@ Stacked (2N rows, point after point): D̂ = [D̂_1; …; D̂_N] (2N, n), Z = dia
   damped least-squares joint rate (for 2N > n the image task has more rows than joints);
 - τ = F φ̂ − K1 s_q − Σ_i D̂_iᵀ K2 ẑ_i s_y,i − K3 sgn(s_q) (23), = D̂ᵀ K2 Z s_y stacked;
 - the observer (30)-(32) per point: x̂̇_i = B₃,i⁺(−Ḃ_i x̂_i − K4 ξ_i), ξ_i = B_i x̂_i, the
-  paper's observer N times (each ξ̇_i = −K4 ξ_i; no rigid-body coupling of the points);
+  paper's observer N times (each ξ̇_i = −K4 ξ_i);
 - the adaptation (33), the posture term, the limits, the prediction: the one-point class's.
 
 Added to the paper when the object's model points m_i (N, 3) are given (a rigid object of
@@ -68,11 +68,11 @@ def image_gain(D: np.ndarray, H_floor: np.ndarray, image_bandwidth: float) -> np
 
 
 class MultiPointController(TrackingController):
-    """Wang–Liu–Chen's law over N points (module docstring); ``y_d`` (N, 2) [px] is required
-    and fixes N. ``step`` takes y, ẏ (and ÿ) as (N, 2) (or flattened (2N,)); its result has
-    dy, s_y (N, 2), z_hat (N,), x_hat (N, 3), xi (2N,). ``model_points`` (N, 3) [m], the
-    object's points in its own frame, switch on the observer's depth term at ``depth_gain``
-    [1/s] (0: none)."""
+    """Wang–Liu–Chen's law over N points (module docstring); ``y_d`` (N, 2) [px] fixes N
+    (default: the principal point, N = 1). ``step`` takes y, ẏ (and ÿ) as (N, 2) (or
+    flattened (2N,)); its result has dy, s_y (N, 2), z_hat (N,), x_hat (N, 3), xi (2N,).
+    ``model_points`` (N, 3) [m], the object's points in its own frame, switch on the
+    observer's depth term at ``depth_gain`` [1/s] (0: none)."""
 
     def __init__(
         self,

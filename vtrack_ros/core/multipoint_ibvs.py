@@ -67,6 +67,7 @@ class MultiPointIBVS(MultiPointController):
     """q̇_d = −λ L̂⁺ Δy tracked by a velocity loop (module docstring); no observer, no
     adaptation. ``depth`` [m]: the constant Z of every point; None: the depths of x̂."""
 
+    kind = "kinematic_ibvs"
     adapts = False
     observes = False
 
