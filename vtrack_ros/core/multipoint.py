@@ -251,8 +251,10 @@ class MultiPointController(TrackingController):
         y, yd = (np.asarray(a, dtype=float).reshape(-1) for a in (y, yd))
         if y.size != 2 * self.n_points or yd.size != y.size:
             raise ValueError(f"expected {self.n_points} image points (y, ẏ), got {y.size // 2}")
-        # no ÿ: zeros (the law uses ÿ only with q̈; the prediction adds them to (2N,) rows)
-        ydd = np.zeros(y.size) if ydd is None else np.asarray(ydd, dtype=float).reshape(-1)
+        if ydd is not None:
+            ydd = np.asarray(ydd, dtype=float).reshape(-1)
+        elif qdd is None:  # neither: ÿ = 0 is then what the law and the prediction use of it
+            ydd = np.zeros(y.size)
         if self.x_hat is None:
             self._integrate()
             T_e, _ = self.robot.kinematics(np.asarray(q, dtype=float))
