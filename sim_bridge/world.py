@@ -10,17 +10,20 @@ Physics (one :class:`Arm` per Bullet client, DIRECT mode, fixed base, gravity �
 - Bullet's default joint motors are disabled (VELOCITY_CONTROL, force 0), link linear and
   angular damping and Bullet's joint damping are set to 0; the bridge applies the torques and
   the friction itself, every physics step (TORQUE_CONTROL lasts one step).
-- Bullet has no rotor inertia. The motors' reflected inertia I_a = J_r N² (armature, from the
-  URDF's ``<transmission>``, read by :class:`RobotModel`) and the viscous friction b
-  (``<dynamics damping>``) are represented exactly: each step the acceleration of the arm with
-  armature, q̈ = (H + diag(I_a))⁻¹ (τ − c − b q̇), comes from pinocchio's ABA of the same URDF
-  (:meth:`RobotModel.forward_dynamics`, which has I_a and b), and Bullet is given
-  τ_pb = τ − b q̇ − I_a q̈. Bullet then computes H_pb⁻¹ (τ_pb − c_pb), which is that same q̈
-  where its H_pb, c_pb are the URDF's H, c, and integrates it (semi-implicit Euler). Only a
-  joint-limit contact, which Bullet resolves without knowing I_a, departs from this, and a
-  link whose inertia Bullet had to repair (below) by what the repair changes. (Until issue
-  15, Bullet's own H_pb and c_pb and a linear solve gave q̈: 76-82 -> 28 us a physics step
-  on the AMD EPYC; test_sim_world compares.)
+- Bullet has no rotor inertia, and its integrator (semi-implicit Euler, q̇ ← q̇ + h q̈,
+  q ← q + h q̇) takes a friction torque −b q̇ explicitly: unstable once h b / I > 2 (a light
+  wrist with vendor damping: h b / I of 100 and more). So the motors' reflected inertia
+  I_a = J_r N² (armature, from the URDF's ``<transmission>``, read by :class:`RobotModel`) and
+  the viscous friction b (``<dynamics damping>``) are the bridge's: each step the acceleration
+  q̈ = (H + diag(I_a + h b))⁻¹ (τ − c − b q̇) comes from pinocchio's ABA of the same URDF
+  (:func:`vtrack_ros.core.plant.damped_model`), and Bullet is given τ_pb = τ − b q̇ −
+  (I_a + h b) q̈. Bullet then computes H_pb⁻¹ (τ_pb − c_pb), which is that same q̈ where its
+  H_pb, c_pb are the URDF's H, c, and integrates it: (H + I_a)(q̇⁺ − q̇) / h = τ − c − b q̇⁺,
+  the friction taken at the new velocity (linearly implicit Euler), stable for any damping.
+  Only a joint-limit contact, which Bullet resolves without knowing I_a, departs from this,
+  and a link whose inertia Bullet had to repair (below) by what the repair changes
+  (test_sim_world compares with pinocchio). A state that is not finite after a step raises
+  :class:`vtrack_ros.core.plant.PlantError` naming the time and the joint.
 - Commanded torques τ are clipped to the URDF's effort limits; that clipped τ is the
   "applied effort" reported.
 - A URDF inertia that is not physically possible (principal moments breaking the triangle
@@ -58,6 +61,7 @@ from vtrack_ros.core.description import (
     locked_positions,
     read_urdf,
 )
+from vtrack_ros.core.plant import PlantError, damped_model
 from vtrack_ros.core.robot import ModelError, RobotModel
 from vtrack_ros.core.trajectories import TrajectorySpec, make_trajectory
 from vtrack_ros.paths import config_path
@@ -139,10 +143,16 @@ class Arm:
         client.setJointMotorControlArray(
             self.body, self.joints, pybullet.VELOCITY_CONTROL, forces=[0.0] * n
         )
-        self._has_armature = bool(np.any(self.armature))
-        # the arm's q̈ with armature (RobotModel.forward_dynamics: pinocchio's ABA, with I_a and
-        # b) in the model's joint order (None: Bullet's order is the model's)
-        self._dynamics = model.forward_dynamics
+        self.dt = client.getPhysicsEngineParameters()["fixedTimeStep"]
+        self.steps = 0
+        # I_a + h b: what Bullet is not told, taken off its torques (see top); without it
+        # Bullet's own dynamics are the arm's
+        self._reflected = self.armature + self.dt * self.friction
+        self._bridged = bool(np.any(self._reflected))
+        # the arm's q̈ of (H + I_a + h b) q̈ = τ − c − b q̇ (pinocchio's ABA) in the model's
+        # joint order (None: Bullet's order is the model's)
+        damped = RobotModel(damped_model(model, self.dt), model.frame, model.friction)
+        self._dynamics = damped.forward_dynamics
         identity = order == list(range(n))
         self._to_model = None if identity else np.argsort(order)
         self._from_model = None if identity else np.array(order)
@@ -164,26 +174,49 @@ class Arm:
 
     def state(self) -> tuple[np.ndarray, np.ndarray]:
         """Joint positions and velocities (n,), (n,)."""
+        return self._read()[:2]
+
+    def _read(self) -> tuple[np.ndarray, np.ndarray, bool]:
+        """q, q̇ (n,) and whether their sum is finite (Python floats: a numpy call a step
+        would cost more)."""
         states = self._states()
-        q, dq = np.array([[s[0] for s in states], [s[1] for s in states]])  # one array, 2 rows
-        return q, dq
+        q, dq = [s[0] for s in states], [s[1] for s in states]
+        finite = math.isfinite(sum(q) + sum(dq))
+        q, dq = np.array([q, dq])  # one array, 2 rows
+        return q, dq, finite
 
     def step(self, q: np.ndarray, dq: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """One physics step from state (q, dq) with joint torques ``tau`` (n,) (clipped).
 
-        Returns the new state (q, dq).
+        Returns the new state (q, dq); raises PlantError if it is not finite.
         """
         applied = tau - self.friction * dq
-        if self._has_armature:  # without armature Bullet's own dynamics are the arm's
+        if self._bridged:
             if self._to_model is None:
                 acc = self._dynamics(q, dq, tau)
             else:
                 i = self._to_model
                 acc = self._dynamics(q[i], dq[i], tau[i])[self._from_model]
-            applied = applied - self.armature * acc
+            applied = applied - self._reflected * acc
         self._torque(forces=applied.tolist())
         self._step()
-        return self.state()
+        self.steps += 1
+        q_new, dq_new, finite = self._read()
+        if not finite:
+            self._not_finite(q_new, dq_new, dq)
+        return q_new, dq_new
+
+    def _not_finite(self, q: np.ndarray, dq: np.ndarray, dq_before: np.ndarray) -> None:
+        """Raise PlantError if the state (q, dq) is not finite (their sum may overflow): it
+        names the joint fastest before the step, else the first not finite."""
+        bad = ~(np.isfinite(q) & np.isfinite(dq))
+        if not bad.any():
+            return
+        i = int(np.argmax(np.abs(dq_before))) if np.any(dq_before) else int(np.argmax(bad))
+        raise PlantError(
+            f"Bullet: state not finite at t = {self.steps * self.dt:.3f} s "
+            f"(joint {self.joint_names[i]})"
+        )
 
 
 def _repair_inertias(client: BulletClient, body: int, xml: str, links: list[str]) -> None:

@@ -1,14 +1,17 @@
-"""The plant that is not the model (issue 13): perturbed parameters, dry friction, encoder,
-differentiated velocity, commands in flight. Expected values are written out here."""
+"""The plant that is not the model: perturbed parameters, dry friction, encoder, differentiated
+velocity, commands in flight; viscous friction integrated stably for any damping, and a plant
+that fails saying where. Expected values are written out here."""
 
 from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
 import pytest
+from damped_arm import CAMERA, JOINTS, damped_arm_urdf
 
+from vtrack_ros.core.description import read_urdf
 from vtrack_ros.core.perturb import perturb_parameters
-from vtrack_ros.core.plant import Actuator, JointSensor, Plant
+from vtrack_ros.core.plant import Actuator, JointSensor, Plant, PlantError
 from vtrack_ros.core.robot import RobotModel
 from vtrack_ros.paths import config_path
 
@@ -245,14 +248,109 @@ def test_pinocchio_agrees_with_the_formulas_on_the_pseudo_inertia(arm):
         assert body_checks(p)[1] == pytest.approx(least, abs=1e-12)
 
 
-def test_smooth_steps_are_the_midpoint_rule_bit_for_bit(arm):
-    """The written-out steps without dry friction (issue 15) are :meth:`Plant._midpoint` of
-    forward_dynamics, to the last bit, over 500 steps of changing torque."""
+@pytest.mark.parametrize("friction", [None, 0.0], ids=["damped", "undamped"])
+def test_smooth_steps_are_the_rosenbrock_step_bit_for_bit(friction):
+    """The written-out steps without dry friction are :meth:`Plant._step` of pinocchio's ABA
+    of the stages' model, to the last bit, over 500 steps of changing torque: with the URDF's
+    damping, and without (then the explicit midpoint rule)."""
+    b = None if friction is None else np.full(3, friction)
+    arm = RobotModel.from_urdf(URDF, FRAME, friction=b)
     fast, plain = Plant(arm, np.array([0.3, -0.6, 0.9])), Plant(arm, np.array([0.3, -0.6, 0.9]))
+    model, data = plain._model, plain._data
     for k in range(50):
         tau = np.array([np.sin(k), 2.0 * np.cos(0.5 * k), -1.5]) * 3.0
         fast.advance(tau, 10 * fast.dt)
         for _ in range(10):
-            plain._midpoint(lambda q, v, tau=tau: arm.forward_dynamics(q, v, tau))
+            plain._step(tau, lambda q, v, f: pin.aba(model, data, q, v, f))
     assert np.array_equal(fast.q, plain.q) and np.array_equal(fast.qd, plain.qd)
     assert not np.allclose(fast.q, [0.3, -0.6, 0.9])  # it moved
+    assert fast.steps == 500 and fast.t == pytest.approx(0.5)
+
+
+def tiago_arm() -> RobotModel:
+    """TIAGo's 7-joint arm as installed (example-robot-data): arm_7's own inertia is 4e-6 kg m²
+    and every joint has 1 N m s/rad of damping, so h b / I is 250 at 1 ms."""
+    _, xml, _ = read_urdf(
+        "package://example-robot-data/robots/tiago_description/robots/tiago_no_hand.urdf"
+    )
+    return RobotModel.from_urdf(xml, "arm_7_link", [f"arm_{i}_joint" for i in range(1, 8)])
+
+
+def test_tiago_arm_held_by_gravity_compensation_stays_still():
+    """τ = g(q0) from rest: the exact motion is none. Integrating its damping explicitly, the
+    plant's state was not finite after 10 ms (arm_7 at −3410 rad/s after 5 ms)."""
+    robot = tiago_arm()
+    q0 = np.array([0.2, 0.3, -0.5, 1.0, 0.5, 0.3, 0.1])
+    H = robot.mass_matrix(q0)
+    assert 1e-3 * robot.friction[6] / H[6, 6] > 200  # the stiff joint (250)
+    plant = Plant(robot, q0)
+    plant.advance(robot.gravity(q0), 0.5)
+    assert np.abs(plant.q - q0).max() < 1e-12  # measured 0 rad
+    assert np.abs(plant.qd).max() < 1e-12  # measured 7.9e-16 rad/s
+
+
+@pytest.mark.parametrize("damping", [0.002, 0.02, 0.2, 2.0, 20.0, 2000.0])
+def test_a_damped_wrist_decays_as_its_time_constant_says_for_any_damping(damping):
+    """A generated arm's roll wrist (axial inertia 2e-5 kg m², decoupled from the other joints
+    at q = 0) spinning at 1 rad/s against b = 0.002-2000 N m s/rad under a torque of 0.01 N m:
+    q̇ = τ/b + (q̇0 − τ/b) e^(−b t / I), h b / I from 0.1 to 1e5. The explicit midpoint rule
+    gave a state that was not finite from b = 0.2 on (h b / I = 10)."""
+    robot = RobotModel.from_urdf(damped_arm_urdf(damping), CAMERA)
+    q0 = np.zeros(3)
+    inertia = robot.mass_matrix(q0)[2, 2]
+    lam, v_ss, v0, h = damping / inertia, 0.01 / damping, 1.0, 1e-3
+    plant = Plant(robot, q0)
+    plant.qd[:] = [0.0, 0.0, v0]
+    tau = robot.gravity(q0) + np.array([0.0, 0.0, 0.01])
+    err_v, err_q = [], []
+    for k in range(1, 201):
+        plant.advance(tau, h)
+        t = k * h
+        err_v.append(plant.qd[2] - (v_ss + (v0 - v_ss) * np.exp(-lam * t)))
+        err_q.append(plant.q[2] - (v_ss * t + (v0 - v_ss) * (1 - np.exp(-lam * t)) / lam))
+        assert np.abs(plant.q[:2]).max() < 1e-12 and np.abs(plant.qd[:2]).max() < 1e-12
+    err_v, err_q = np.abs(err_v), np.abs(err_q)
+    # second order where h b / I is small, the step's factor (|R| ≤ 0.21 from h b / I = 3 on)
+    # where it is not: measured 5.9e-4, 8.6e-3, 0.19, 0.044, 4.8e-3, 4.9e-5
+    assert err_v.max() < 0.4 * v0
+    if h * lam > 1:
+        assert err_v[20:].max() < 1e-9  # the steady velocity τ/b is exact (measured ≤ 3e-15)
+    # the position leads by up to 0.71 h |q̇0 − τ/b| once (the first stage's velocity is not
+    # implicit), never more: measured 2.4e-5 ... 7.07e-4 rad
+    assert err_q.max() < 0.75 * h * abs(v0 - v_ss) + 3e-5
+
+
+def test_with_damping_the_plant_is_second_order():
+    """The free swing of test_integrator_is_second_order with 0.5 N m s/rad on every joint
+    (h b / I ≈ 0.05 at 1 ms): halving the step still quarters the error."""
+
+    def q_at_1s(dt: float) -> np.ndarray:
+        arm = RobotModel.from_urdf(URDF, FRAME, friction=np.full(3, 0.5))
+        plant = Plant(arm, np.array([0.3, -0.6, 0.9]), dt=dt)
+        plant.advance(np.zeros(3), 1.0)
+        return plant.q
+
+    ref = q_at_1s(1e-3 / 16)
+    e1, e2 = (np.abs(q_at_1s(dt) - ref).max() for dt in (1e-3, 5e-4))
+    assert abs(q_at_1s(1e-3)[1] - (-0.6)) > 0.1  # it moved
+    assert e1 < 2e-6  # measured 1.1e-6 rad at 1 ms
+    assert e1 / e2 == pytest.approx(4.0, rel=0.1)  # measured 4.04
+
+
+def test_a_plant_that_fails_says_when_and_at_which_joint():
+    """A wrist without inertia or damping (H singular) and a torque that is not finite raise
+    PlantError naming the time and the joint, from the smooth and the stick–slip steps."""
+    robot = RobotModel.from_urdf(damped_arm_urdf(0.0, wrist_mass=0.0, camera_mass=0.0), CAMERA)
+    why = r"joint wrist_roll: no inertia, armature or damping in the URDF"
+    with pytest.raises(PlantError, match=rf"^plant: state not finite at t = 0\.001 s \({why}\)$"):
+        Plant(robot, np.zeros(3)).advance(robot.gravity(np.zeros(3)), 0.01)
+    dry = Plant(robot, np.zeros(3), coulomb=0.01)
+    dry.advance(robot.gravity(dry.q), 0.005)  # the wrist stays stuck
+    singular = rf"^plant: inertia matrix singular at t = 0\.005 s \({why}"
+    with pytest.raises(PlantError, match=singular):
+        dry.advance(robot.gravity(dry.q) + np.array([0.0, 0.0, 0.1]), 0.01)  # it breaks away
+    plant = Plant(RobotModel.from_urdf(damped_arm_urdf(0.5), CAMERA), np.zeros(3))
+    plant.advance(np.zeros(3), 0.012)
+    bad = np.array([0.0, np.nan, 0.0])
+    with pytest.raises(PlantError, match=rf"t = 0\.013 s \(joint {JOINTS[1]}: torque not finite"):
+        plant.advance(bad, 0.01)

@@ -8,11 +8,13 @@ from dataclasses import replace
 import numpy as np
 import pinocchio as pin
 import pytest
+from damped_arm import CAMERA, JOINTS, write_damped_arm
 
 from sim_bridge.render import DiscRenderer, encode, gl_projection, sphere_coverage
 from sim_bridge.world import ImageOptions, World, WorldConfig
 from vtrack_ros.core.camera import Camera
 from vtrack_ros.core.description import load_description
+from vtrack_ros.core.plant import PlantError
 from vtrack_ros.core.robot import ModelError, RobotModel
 from vtrack_ros.core.trajectories import TrajectorySpec, make_trajectory
 
@@ -111,7 +113,9 @@ def test_background_is_textured_and_has_no_target_colour():
 def pinocchio_step_response(
     model: RobotModel, q0: np.ndarray, tau: np.ndarray, duration: float, h: float, rk4: bool
 ) -> np.ndarray:
-    """q (N, n) every 1 ms of H q̈ + C q̇ + g + b q̇ = τ; RK4 or semi-implicit Euler with step h."""
+    """q (N, n) every 1 ms of H q̈ + C q̇ + g + b q̇ = τ; RK4, or Euler with step h as the bridge
+    integrates: q̇⁺ = q̇ + h q̈, (H + h B) q̈ = τ − C q̇ − g − b q̇ (the friction at q̇⁺), q⁺ =
+    q + h q̇⁺."""
     x = np.concatenate([q0, np.zeros_like(q0)])
     n = len(q0)
 
@@ -127,7 +131,9 @@ def pinocchio_step_response(
             k4 = f(x + h * k3)
             x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         else:
-            x[n:] += h * f(x)[n:]
+            q, v = x[:n], x[n:]
+            rhs = tau - pin.nonLinearEffects(model.model, model.data, q, v) - model.friction * v
+            x[n:] += h * np.linalg.solve(model.mass_matrix(q) + h * np.diag(model.friction), rhs)
             x[:n] += h * x[n:]
         if k % per_ms == per_ms - 1:
             out.append(x[:n].copy())
@@ -135,10 +141,11 @@ def pinocchio_step_response(
 
 
 def test_torque_step_response_matches_pinocchio():
-    """A torque step over 0.5 s: Bullet with armature and friction vs pinocchio ABA.
+    """A torque step over 0.5 s: Bullet with armature and friction vs pinocchio.
 
-    Same integrator (semi-implicit Euler, 1 ms): equal to 1e-9 rad (the armature emulation is
-    exact). Against RK4 at 0.1 ms (the continuous dynamics): within 2e-3 rad (Euler's error).
+    Same integrator (semi-implicit Euler with the friction at the new velocity, 1 ms): equal
+    to 1e-9 rad (the armature and friction emulation is exact). Against RK4 at 0.1 ms (the
+    continuous dynamics): within 2e-3 rad (Euler's error).
     """
     q0 = np.array([0.05, 0.2, -0.3])
     tau = np.array([0.03, -0.42, -0.1])  # joint 2 lifts against gravity (g2 = -0.37 N m)
@@ -153,10 +160,41 @@ def test_torque_step_response_matches_pinocchio():
     euler = pinocchio_step_response(model, q0, tau, 0.5, 1e-3, rk4=False)
     exact = pinocchio_step_response(model, q0, tau, 0.5, 1e-4, rk4=True)
     assert np.abs(qs[-1] - q0).min() > 0.05  # every joint moved
-    assert np.abs(qs - euler).max() < 1e-9
-    assert np.abs(qs - exact).max() < 2e-3
+    assert np.abs(qs - euler).max() < 1e-9  # measured 1.4e-15 rad
+    assert np.abs(qs - exact).max() < 2e-3  # measured 3.8e-4 rad
     model.model.armature[:] = 0.0  # the test would notice a missing armature
     assert np.abs(qs - pinocchio_step_response(model, q0, tau, 0.5, 1e-3, False)).max() > 0.05
+
+
+@pytest.mark.parametrize("damping", [2.0, 200.0])
+def test_a_light_damped_wrist_moves_at_its_steady_velocity(tmp_path, damping):
+    """A generated arm's roll wrist (2e-5 kg m², h b / I = 100 and 1e4 at 1 ms) driven by
+    0.01 N m from rest at q = 0, the other joints held by gravity compensation: q̇ → τ/b and
+    q = (τ/b) (t − (1 − e^(−λ t)) / λ), λ = b / I. With the friction torque given to Bullet
+    explicitly the wrist ran at Bullet's velocity clamp, −100 rad/s, after 0.1 s."""
+    path = write_damped_arm(tmp_path, damping=damping)
+    with World(WorldConfig(urdf=str(path), camera_frame=CAMERA, q0=(0.0, 0.0, 0.0))) as world:
+        assert world.joint_names == JOINTS
+        lam = damping / world.model.mass_matrix(np.zeros(3))[2, 2]
+        tau = world.model.gravity(np.zeros(3)) + np.array([0.0, 0.0, 0.01])
+        world.step(tau, 0.1)
+        q, dq, _ = world.state()
+    v_ss, t = 0.01 / damping, 0.1
+    assert dq[2] == pytest.approx(v_ss, rel=1e-12)  # measured 5e-15, 5e-13
+    q_exact = v_ss * (t - (1 - np.exp(-lam * t)) / lam)
+    assert abs(q[2] - q_exact) < 1e-15  # measured 1.6e-18, 2.6e-18 rad
+    assert np.abs(q[:2]).max() < 1e-12 and np.abs(dq[:2]).max() < 1e-12
+
+
+def test_a_state_that_is_not_finite_names_the_joint_and_time():
+    """A torque that is not finite (World.step refuses one; Arm.step, the physics, does not
+    check it) gives Bullet a state that is not finite: PlantError, not NaN joint states."""
+    with World() as world:
+        arm = world.arm
+        q, dq = arm.state()
+        arm.step(q, dq, np.zeros(3))
+        with pytest.raises(PlantError, match=r"^Bullet: state not finite at t = 0\.002 s \(joint"):
+            arm.step(q, dq, np.array([0.0, np.nan, 0.0]))
 
 
 def test_torques_are_clipped_to_effort_limits():
