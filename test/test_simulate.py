@@ -5,11 +5,13 @@ Runs are 1-3 s of simulated time (about 0.2-1 s wall each)."""
 from __future__ import annotations
 
 import json
+import xml.etree.ElementTree as ET
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
+from vtrack_ros.core.controller import TrackingController
 from vtrack_ros.core.description import load_description
 from vtrack_ros.core.robot import RobotModel
 from vtrack_ros.core.trajectories import TrajectorySpec
@@ -189,3 +191,68 @@ def test_cli_takes_the_options_and_reports_x_hat(capsys, tmp_path):
     assert {k: summary[k] for k in expected} == expected
     assert main(["--duration", "1", "--param-error", "1.5"]) == 2
     assert "[0, 1)" in capsys.readouterr().out
+
+
+def massless_wrist_urdf(tmp_path) -> str:
+    """arm3dof with link 3 and the camera massless, joint 3 without armature or damping: its
+    inertia matrix is singular, the plant's first step is not finite."""
+    root = ET.fromstring(config_path("arm3dof.urdf").read_text())
+    for link in root.findall("link"):
+        if link.get("name") in ("link3", "camera_optical_frame"):
+            link.find("inertial/mass").set("value", "0")
+            for key in ("ixx", "iyy", "izz"):
+                link.find("inertial/inertia").set(key, "0")
+    for joint in root.findall("joint"):
+        if joint.get("name") == "joint3":
+            joint.find("dynamics").set("damping", "0")
+    for trans in root.findall("transmission"):
+        if trans.find("joint").get("name") == "joint3":
+            root.remove(trans)
+    path = tmp_path / "massless_wrist.urdf"
+    path.write_text(ET.tostring(root, encoding="unicode"))
+    return str(path)
+
+
+def test_a_plant_that_fails_ends_the_run_as_diverged_with_the_cause(tmp_path, capsys):
+    """Not an error exit: the summary is written, with the cause; exit 1 as for any divergence."""
+    res = sim(plant_urdf=massless_wrist_urdf(tmp_path))
+    cause = (
+        "plant: state not finite at t = 0.001 s (joint joint3: no inertia, armature or damping "
+        "in the URDF)"
+    )
+    assert res.summary["diverged"] and res.summary["failure"] == cause
+    assert res.summary["samples"] == 1 and res.tau_plant.shape == (0, 3)  # t = 0, no step
+    out = tmp_path / "run"
+    code = main(
+        ["--duration", "1", "--plant-urdf", massless_wrist_urdf(tmp_path), "--out", str(out)]
+    )
+    printed = capsys.readouterr().out
+    assert code == 1, printed
+    assert f"DIVERGED ({cause})" in printed
+    assert json.loads((out / "summary.json").read_text())["failure"] == cause
+
+
+def test_a_numerical_failure_of_the_controller_ends_the_run_as_diverged(monkeypatch):
+    """A singular matrix in a control step (here made to happen at t = 0.3 s) ends the run as
+    a diverged one whose summary names it; the periods before it are kept."""
+    step, calls = TrackingController.step, []
+
+    def failing(self, *args, **kwargs):
+        calls.append(1)
+        if len(calls) > 30:  # one a period from t = 0
+            raise np.linalg.LinAlgError("Singular matrix")
+        return step(self, *args, **kwargs)
+
+    monkeypatch.setattr(TrackingController, "step", failing)
+    res = sim()
+    assert res.summary["diverged"]
+    assert res.summary["failure"] == "controller: Singular matrix at t = 0.300 s"
+    assert res.t[-1] == pytest.approx(0.29) and res.summary["image_error_rms_px"] is None
+    assert res.tau_plant.shape == (300, 3)
+    calls.clear()
+    calls.extend([1] * 30)  # fails at t = 0, before any command
+    early = sim()
+    assert early.summary["failure"] == "controller: Singular matrix at t = 0.000 s"
+    assert early.summary["samples"] == 0 and early.tau_plant.shape == (0, 3)
+    monkeypatch.undo()
+    assert not sim(duration=0.29).summary["diverged"]  # it tracked until then

@@ -12,6 +12,11 @@ stiction, an encoder of finite resolution with the velocity differentiated from 
 noise. Timing (issue 12): each command reaches the plant ``actuation_delay`` + a random
 ``timer_jitter`` after the sample it was computed from, at physics-step resolution, the
 previous command acting until then.
+
+A run ends early, as a diverged run whose summary's ``failure`` says why and when, once the
+image error passes DIVERGED_PX, the target is behind the camera, the plant fails
+(:class:`~vtrack_ros.core.plant.PlantError`: a state that is not finite, a singular inertia
+matrix) or a control step fails numerically (a singular matrix); ``failure`` is None otherwise.
 """
 
 from __future__ import annotations
@@ -33,7 +38,7 @@ from vtrack_ros.core.description import load_description
 from vtrack_ros.core.estimators import FeatureRates
 from vtrack_ros.core.gains import CONTROLLER_TYPES, ControllerOptions, Gains
 from vtrack_ros.core.perturb import perturb_parameters
-from vtrack_ros.core.plant import Actuator, JointSensor, Plant, add_payload
+from vtrack_ros.core.plant import Actuator, JointSensor, Plant, PlantError, add_payload
 from vtrack_ros.core.robot import RobotModel
 from vtrack_ros.core.trajectories import TrajectorySpec, make_trajectory
 from vtrack_ros.paths import config_path
@@ -213,13 +218,14 @@ def run(settings: SimSettings, gains: Gains, camera: Camera | None = None) -> Si
     x_hat_err: list[float] = []  # |x̂ − x| with x̂ after the step, x at t + dt (what it is for)
     x_hat0_err = None
     diverged = False
+    failure = None  # why the run ended early, if it did
     simulated = 0  # physics steps done
     for k in range(steps + 1):
         t = k * dt
         x = target.position(t)
         y_true, z_true = _measure(camera, plant_model, plant.q, x)
         if z_true <= 0 or np.count_nonzero(np.isfinite(y_true)) < 2:
-            diverged = True
+            diverged, failure = True, f"the target is behind the camera at t = {t:.3f} s"
             break
         y_meas = y_true + rng.normal(0.0, s.noise_px, 2) if s.noise_px > 0 else y_true
         if s.quantization_px > 0:
@@ -228,20 +234,25 @@ def run(settings: SimSettings, gains: Gains, camera: Camera | None = None) -> Si
         if len(pending) > s.latency_steps:
             rates.add_feature(*pending.pop(0))
         q, qd = sensor.read(plant.q, plant.qd)
-        if rates.latest is None:
-            tau = controller.hold(q, qd, 0.0)
-        else:
-            if controller.x_hat is None and (s.depth_scale is not None or s.x_hat_offset):
-                T_e, _ = model.kinematics(q)
-                depth = gains.nominal_depth if s.depth_scale is None else s.depth_scale * z_true
-                x0 = initial_x_hat(camera, T_e, rates.latest[1], depth)
-                controller.reset(off_ray(camera, T_e, x0, s.x_hat_offset))
-            y, yd, ydd, qdd = rates.at(t, qd, lambda y, q=q: controller.image_jacobian(q, y))
-            if x_hat0_err is None:
-                controller.image_jacobian(q, y)  # x̂(0) on the ray if not set yet, as step would
-                x_hat0_err = float(np.linalg.norm(controller.x_hat - x))
-            result = controller.step(q, qd, y, yd, dt, qdd=qdd, ydd=ydd)
-            tau = result.tau
+        try:  # a numerical failure (a singular matrix) ends the run as a diverged one
+            if rates.latest is None:
+                tau = controller.hold(q, qd, 0.0)
+            else:
+                if controller.x_hat is None and (s.depth_scale is not None or s.x_hat_offset):
+                    T_e, _ = model.kinematics(q)
+                    z0 = gains.nominal_depth if s.depth_scale is None else s.depth_scale * z_true
+                    x0 = initial_x_hat(camera, T_e, rates.latest[1], z0)
+                    controller.reset(off_ray(camera, T_e, x0, s.x_hat_offset))
+                y, yd, ydd, qdd = rates.at(t, qd, lambda y, q=q: controller.image_jacobian(q, y))
+                if x_hat0_err is None:
+                    controller.image_jacobian(q, y)  # x̂(0) on the ray if not set, as step would
+                    x_hat0_err = float(np.linalg.norm(controller.x_hat - x))
+                result = controller.step(q, qd, y, yd, dt, qdd=qdd, ydd=ydd)
+                tau = result.tau
+        except (np.linalg.LinAlgError, FloatingPointError) as exc:
+            diverged, failure = True, f"controller: {exc} at t = {t:.3f} s"
+            break
+        if rates.latest is not None:
             dy = y_true - controller.y_d
             for key, value in (
                 ("t", t), ("dy", dy), ("x_hat", result.x_hat),
@@ -252,19 +263,25 @@ def run(settings: SimSettings, gains: Gains, camera: Camera | None = None) -> Si
             e = result.x_hat - target.position(t + dt)
             x_hat_err.append(math.sqrt(e @ e))  # |e|, as np.linalg.norm computes it
             if dy @ dy > DIVERGED_PX**2:
-                diverged = True
+                diverged, failure = True, f"|Δy| beyond {DIVERGED_PX:g} px at t = {t:.3f} s"
                 break
         if s.torque_noise > 0:
             tau = tau + rng_torque.normal(0.0, s.torque_noise, model.n)
         jitter = rng_timer.uniform(0.0, s.timer_jitter) if s.timer_jitter > 0 else 0.0
         delay = s.actuation_delay + jitter
         actuator.send(k * r + round(delay / s.physics_period), tau)
-        actuator.drive(plant, k * r, (k + 1) * r)
+        try:
+            actuator.drive(plant, k * r, (k + 1) * r)
+        except PlantError as exc:
+            diverged, failure, simulated = True, str(exc), plant.steps
+            break
         simulated = (k + 1) * r
-    arrays = {k: np.array(v) for k, v in log.items()}
+    widths = {"t": (), "dy": (2,), "x_hat": (3,), "x_true": (3,), "phi_hat": (model.n_phi,)}
+    arrays = {k: np.array(v).reshape(-1, *widths.get(k, (model.n,))) for k, v in log.items()}
     arrays["tau_plant"] = _applied(actuator.applied, simulated, model.n)
     summary = summarize(arrays["t"], arrays["dy"], arrays["tau"], settle=s.settle)
     summary["diverged"] = bool(diverged or summary["diverged"])
+    summary["failure"] = failure
     summary.update(x_hat_summary(arrays["t"], np.array(x_hat_err), x_hat0_err, s.settle))
     summary.update(
         robot=robot.name,
@@ -297,7 +314,8 @@ def run(settings: SimSettings, gains: Gains, camera: Camera | None = None) -> Si
 def _applied(changes: list[tuple[int, np.ndarray]], steps: int, n: int) -> np.ndarray:
     """(steps, n) torque at each physics step from the actuator's (step, τ) changes."""
     out = np.zeros((steps, n))
-    for (k, tau), (k_next, _) in zip(changes, [*changes[1:], (steps, None)], strict=True):
+    ends = [k for k, _ in changes[1:]] + [steps] if changes else []  # none: failed at t = 0
+    for (k, tau), k_next in zip(changes, ends, strict=True):
         out[k:k_next] = tau
     return out
 
@@ -334,17 +352,19 @@ NODE_ONLY_PARAMETERS = {
 
 
 def one_line(s: dict[str, Any], settle: float) -> str:
-    """The summary as printed: errors (— where the run ended before ``settle``), flags."""
+    """The summary as printed: errors (— where the run ended before ``settle`` or before any
+    sample), flags, and why a run ended early."""
 
-    def px(key: str) -> str:
+    def num(key: str) -> str:
         return "—" if s[key] is None else f"{s[key]:.3f}"
 
     excess = s["joint_limit_excess_rad"]
     return (
-        f"{s['controller']} on {s['trajectory']} ({s['robot']}): RMS {px('image_error_rms_px')} "
-        f"px, max {px('image_error_max_px')} px (t ≥ {settle:g} s), settle {s['settle_time_s']}, "
-        f"torque peak {s['torque_peak_nm']:.3f} N m"
+        f"{s['controller']} on {s['trajectory']} ({s['robot']}): RMS {num('image_error_rms_px')} "
+        f"px, max {num('image_error_max_px')} px (t ≥ {settle:g} s), settle {s['settle_time_s']}, "
+        f"torque peak {num('torque_peak_nm')} N m"
         + (", DIVERGED" if s["diverged"] else "")
+        + (f" ({s['failure']})" if s.get("failure") else "")
         + (f", joints beyond their limits [rad]: {excess}" if excess else "")
     )
 
