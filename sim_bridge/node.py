@@ -76,7 +76,7 @@ from sim_bridge.params import PARAMS, camera_link, multiple, world_config
 from sim_bridge.render import encode
 from sim_bridge.world import World
 from vtrack_ros import cdr, topics
-from vtrack_ros.core.plant import Actuator
+from vtrack_ros.core.plant import Actuator, PlantError
 from vtrack_ros.core.robot import ModelError
 from vtrack_ros.nodes.params import ParameterError, declare, watch
 from vtrack_ros.nodes.runtime import run
@@ -397,7 +397,7 @@ class SimBridge(Node):
             self.held = received
         self.arrivals.clear()
         self._time_out(now, now, due)
-        self.actuator.drive(self.world, k0, due)
+        self._drive(k0, due)
         self.pacer.last = now
 
     def _time_out(self, at: float, now: float, due: int) -> None:
@@ -423,8 +423,17 @@ class SimBridge(Node):
         actuation delay (the command before it until then)."""
         k0 = self.world.steps
         self.actuator.send(k0 + self.delay_steps, tau)
-        self.actuator.drive(self.world, k0, k0 + self.steps_per_period)
+        self._drive(k0, k0 + self.steps_per_period)
         self.k += 1
+
+    def _drive(self, k0: int, k1: int) -> None:
+        """Physics steps [k0, k1) with the commands in flight; a physics state that is not
+        finite stops the node (exit 1) with one error naming the joint."""
+        try:
+            self.actuator.drive(self.world, k0, k1)
+        except PlantError as exc:
+            self.get_logger().error(f"{exc}: the physics cannot go on, stopping the run")
+            raise SystemExit(1) from None
 
     def _finished(self) -> bool:
         """Once ``duration`` sim seconds are published: stop, exit 0 after EXIT_GRACE."""

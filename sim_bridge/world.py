@@ -61,7 +61,7 @@ from vtrack_ros.core.description import (
     locked_positions,
     read_urdf,
 )
-from vtrack_ros.core.plant import PlantError, damped_model
+from vtrack_ros.core.plant import PlantError, culprit, damped_model
 from vtrack_ros.core.robot import ModelError, RobotModel
 from vtrack_ros.core.trajectories import TrajectorySpec, make_trajectory
 from vtrack_ros.paths import config_path
@@ -151,8 +151,8 @@ class Arm:
         self._bridged = bool(np.any(self._reflected))
         # the arm's q̈ of (H + I_a + h b) q̈ = τ − c − b q̇ (pinocchio's ABA) in the model's
         # joint order (None: Bullet's order is the model's)
-        damped = RobotModel(damped_model(model, self.dt), model.frame, model.friction)
-        self._dynamics = damped.forward_dynamics
+        self._damped = RobotModel(damped_model(model, self.dt), model.frame, model.friction)
+        self._dynamics = self._damped.forward_dynamics
         identity = order == list(range(n))
         self._to_model = None if identity else np.argsort(order)
         self._from_model = None if identity else np.array(order)
@@ -202,21 +202,14 @@ class Arm:
         self._step()
         self.steps += 1
         q_new, dq_new, finite = self._read()
-        if not finite:
-            self._not_finite(q_new, dq_new, dq)
+        if not finite and not (np.isfinite(q_new).all() and np.isfinite(dq_new).all()):
+            i = slice(None) if self._to_model is None else self._to_model  # the model's order
+            d = self._damped
+            why = culprit(d.model, d.data, d.joint_names, q[i], dq[i], tau[i])
+            raise PlantError(
+                f"Bullet: state not finite at t = {self.steps * self.dt:.3f} s ({why})"
+            )
         return q_new, dq_new
-
-    def _not_finite(self, q: np.ndarray, dq: np.ndarray, dq_before: np.ndarray) -> None:
-        """Raise PlantError if the state (q, dq) is not finite (their sum may overflow): it
-        names the joint fastest before the step, else the first not finite."""
-        bad = ~(np.isfinite(q) & np.isfinite(dq))
-        if not bad.any():
-            return
-        i = int(np.argmax(np.abs(dq_before))) if np.any(dq_before) else int(np.argmax(bad))
-        raise PlantError(
-            f"Bullet: state not finite at t = {self.steps * self.dt:.3f} s "
-            f"(joint {self.joint_names[i]})"
-        )
 
 
 def _repair_inertias(client: BulletClient, body: int, xml: str, links: list[str]) -> None:

@@ -349,6 +349,7 @@ def test_a_plant_that_fails_says_when_and_at_which_joint():
     singular = rf"^plant: inertia matrix singular at t = 0\.005 s \({why}"
     with pytest.raises(PlantError, match=singular):
         dry.advance(robot.gravity(dry.q) + np.array([0.0, 0.0, 0.1]), 0.01)  # it breaks away
+    assert dry.steps == 5 and np.isfinite(dry.q).all()  # stays at the state that failed
     plant = Plant(RobotModel.from_urdf(damped_arm_urdf(0.5), CAMERA), np.zeros(3))
     plant.advance(np.zeros(3), 0.012)
     bad = np.array([0.0, np.nan, 0.0])

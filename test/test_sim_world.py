@@ -186,15 +186,24 @@ def test_a_light_damped_wrist_moves_at_its_steady_velocity(tmp_path, damping):
     assert np.abs(q[:2]).max() < 1e-12 and np.abs(dq[:2]).max() < 1e-12
 
 
-def test_a_state_that_is_not_finite_names_the_joint_and_time():
-    """A torque that is not finite (World.step refuses one; Arm.step, the physics, does not
-    check it) gives Bullet a state that is not finite: PlantError, not NaN joint states."""
+def test_a_state_that_is_not_finite_names_the_joint_and_time(tmp_path):
+    """Bullet's state not finite: PlantError naming the time and the joint, not NaN joint
+    states. From a torque that is not finite (World.step refuses one; Arm.step, the physics,
+    does not check it), and from a wrist without inertia or damping on an arm whose armature
+    (on the base joint) makes the bridge compute q̈."""
     with World() as world:
         arm = world.arm
         q, dq = arm.state()
         arm.step(q, dq, np.zeros(3))
-        with pytest.raises(PlantError, match=r"^Bullet: state not finite at t = 0\.002 s \(joint"):
+        with pytest.raises(PlantError, match=r"^Bullet: .* t = 0\.002 s \(joint joint2: torque"):
             arm.step(q, dq, np.array([0.0, np.nan, 0.0]))
+    path = write_damped_arm(
+        tmp_path, damping=0.0, wrist_mass=0.0, camera_mass=0.0, armature=(0.01, 0.0, 0.0)
+    )
+    with World(WorldConfig(urdf=str(path), camera_frame=CAMERA, q0=(0.0, 0.0, 0.0))) as world:
+        why = r"joint wrist_roll: no inertia, armature or damping in the URDF"
+        with pytest.raises(PlantError, match=rf"^Bullet: .* t = 0\.001 s \({why}\)$"):
+            world.step(world.model.gravity(np.zeros(3)), 0.01)
 
 
 def test_torques_are_clipped_to_effort_limits():

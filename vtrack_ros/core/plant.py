@@ -82,6 +82,22 @@ def damped_model(robot: RobotModel, h: float) -> pin.Model:
     return model
 
 
+def culprit(
+    model: pin.Model, data: pin.Data, names: list[str], q: np.ndarray, qd: np.ndarray, tau
+) -> str:
+    """The joint to blame for a plant that failed from the state (q, q̇) (n,) under τ (n,):
+    the first with a torque that is not finite, else one without inertia, armature or damping
+    (a zero on the diagonal of ``model``'s H: a :func:`damped_model`), else the fastest."""
+    bad = np.flatnonzero(~np.isfinite(tau))
+    if len(bad):
+        return f"joint {names[bad[0]]}: torque not finite"
+    d = np.diag(pin.crba(model, data, q))
+    inert = d <= 1e-12 * np.abs(d).max()
+    if inert.any():
+        return f"joint {names[np.argmax(inert)]}: no inertia, armature or damping in the URDF"
+    return f"joint {names[int(np.argmax(np.abs(qd)))]}"
+
+
 class Plant:
     """Integrates H q̈ + C q̇ + g + B q̇ = τ + τ_f at ``dt`` [s] (module docstring).
 
@@ -145,30 +161,20 @@ class Plant:
             try:
                 self._dry_step(tau)
             except np.linalg.LinAlgError:
-                t = self.t + k * self.dt
+                self.steps += k  # the steps done: the plant stays at the state that failed
                 raise PlantError(
-                    f"plant: inertia matrix singular at t = {t:.3f} s ({self._culprit(tau)})"
+                    f"plant: inertia matrix singular at t = {self.t:.3f} s ({self._culprit(tau)})"
                 ) from None
         return math.isfinite(self.q @ self.q + self.qd @ self.qd)
 
     def _not_finite(self, tau: np.ndarray) -> str:
         """What failed in the step from the (finite) state at t."""
-        culprit = self._culprit(tau, self.qd)
-        return f"plant: state not finite at t = {self.t + self.dt:.3f} s ({culprit})"
+        why = self._culprit(tau)
+        return f"plant: state not finite at t = {self.t + self.dt:.3f} s ({why})"
 
-    def _culprit(self, tau: np.ndarray, qd: np.ndarray | None = None) -> str:
-        """The joint to blame at the state (q, ``qd``): the first with a torque that is not
-        finite, else one without inertia, armature or damping (a zero on H + γ h B's
-        diagonal), else the fastest."""
-        names = self.robot.joint_names
-        bad = np.flatnonzero(~np.isfinite(tau))
-        if len(bad):
-            return f"joint {names[bad[0]]}: torque not finite"
-        d = np.diag(pin.crba(self._model, self._data, self.q))
-        inert = d <= 1e-12 * np.abs(d).max()
-        if inert.any():
-            return f"joint {names[np.argmax(inert)]}: no inertia, armature or damping in the URDF"
-        return f"joint {names[int(np.argmax(np.abs(qd))) if qd is not None else 0]}"
+    def _culprit(self, tau: np.ndarray) -> str:
+        """:func:`culprit` at the plant's state."""
+        return culprit(self._model, self._data, self.robot.joint_names, self.q, self.qd, tau)
 
     def _smooth_steps(self, tau: np.ndarray, steps: int) -> bool:
         """``steps`` Rosenbrock steps (:meth:`_step`) without dry friction, written out into
