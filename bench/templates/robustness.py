@@ -122,11 +122,11 @@ def render(record: dict) -> str:
     )
     return "\n".join(
         [
-            "**Plant ≠ model.** " + fill(plant),
+            fill("**Plant ≠ model.** " + plant),
             "",
             plant_table(d["plant"]),
             "",
-            "**Where the observer matters.** " + fill(observer),
+            fill("**Where the observer matters.** " + observer),
             "",
             observer_table(d["observer"]),
             "",
