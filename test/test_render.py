@@ -295,3 +295,20 @@ def test_a_commit_that_does_not_exist_is_caught():
     cited = cited_commits(text + ", commit 1234567")
     assert cited == {head, "f4d878a", "1234567"}
     assert missing_commits(cited) == ["1234567", "f4d878a"]
+
+
+def test_a_bench_run_records_what_the_provenance_line_needs(tmp_path: Path):
+    import numpy as np
+    from results import Run
+
+    run = Run("probe", template="accuracy", command="python bench/probe.py --x 1")
+    path = run.write({"a": np.float64(1.5), "b": float("nan"), "c": np.arange(2)}, tmp_path)
+    record = json.loads(path.read_text())
+    assert record["data"] == {"a": 1.5, "b": None, "c": [0, 1]}  # NaN: not measured
+    assert record["name"] == "probe" and record["template"] == "accuracy"
+    head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True)
+    if head.returncode == 0:
+        assert record["commit"] == head.stdout.strip()
+    line = render.provenance(record)
+    assert "`docs/data/probe.json`" in line and "`python bench/probe.py --x 1`" in line
+    assert record["date"] in line and f"commit {record['commit'][:10]}" in line
