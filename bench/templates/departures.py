@@ -36,12 +36,17 @@ def full_table(d: dict, robot: str) -> str:
 def render(record: dict) -> str:
     d = record["data"]
     p = d["prediction_s"]
+    if "diverge_bound_px" in d:  # the rule of metrics.diverged the run was judged by
+        rule = (
+            f"|Δy| above {d['diverge_bound_px']:g} px at some time or a mean above "
+            f"{d['diverge_end_px']:g} px over the last tenth of the run"
+        )
+    else:
+        rule = f"a mean |Δy| above {d['diverge_end_px']:g} px over the last tenth of the run"
     intro = (
         f"`vtrack simulate`'s closed loop (ROS-free), 4 cm 0.3 Hz circle, {d['duration_s']:g} s, "
-        f"errors over t ≥ {d['settle_s']:g} s. **diverged**: |Δy| above "
-        f"{d['diverge_bound_px']:g} px at some time or a mean above {d['diverge_end_px']:g} px "
-        f"over the last tenth of the run (`analysis/metrics.py`); 'at T s': stopped there "
-        f"(|Δy| > {d['stop_px']:g} px or the target behind the camera)."
+        f"errors over t ≥ {d['settle_s']:g} s. **diverged**: {rule} (`analysis/metrics.py`); "
+        f"'at T s': stopped there (|Δy| > {d['stop_px']:g} px or the target behind the camera)."
     )
     if d["code_changed_during_run"]:
         intro += " **The code changed during the run.**"
