@@ -42,7 +42,10 @@ def render(record: dict) -> str:
             f"{d['diverge_end_px']:g} px over the last tenth of the run"
         )
     else:
-        rule = f"a mean |Δy| above {d['diverge_end_px']:g} px over the last tenth of the run"
+        rule = (
+            f"a non-finite value or a mean |Δy| above {d['diverge_end_px']:g} px over the last "
+            "tenth of the run"
+        )
     intro = (
         f"`vtrack simulate`'s closed loop (ROS-free), 4 cm 0.3 Hz circle, {d['duration_s']:g} s, "
         f"errors over t ≥ {d['settle_s']:g} s. **diverged**: {rule} (`analysis/metrics.py`); "
