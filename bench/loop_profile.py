@@ -1,7 +1,7 @@
 """Where the lockstep loop's CPU goes, per node process and control period.
 
     python bench/loop_profile.py [--duration 10] [--runs 1] [--label before] [--no-spy]
-                                 [--baseline TREE] [--demo-option=--X ...] [--out runs/results.md]
+                                 [--baseline TREE] [--demo-option=--X ...]
 
 Runs ``vtrack demo --duration D`` (lockstep) ``--runs`` times and, while it runs:
 
@@ -15,10 +15,11 @@ Runs ``vtrack demo --duration D`` (lockstep) ``--runs`` times and, while it runs
   and sorts each stack into a category (:func:`category`); a category's share of the main
   thread's active samples times the main thread's CPU gives its ms per period.
 
-Writes (section ``loop-profile-<label>`` of the results file) per process the CPU ms per
-10 ms control period, the split, the real-time factor of each run (median over runs), the
-bag's completeness and the load average. The machine may be shared: CPU-seconds per period
-are what to compare; wall-clock figures (RTF) are upper bounds of an idle machine's.
+Writes docs/data/loop_profile.json (``loop_profile_<label>.json`` for a baseline tree;
+bench/templates/loop_profile.py makes the table): per process the CPU ms per 10 ms control
+period, the split, the real-time factor of each run (median over runs), the bag's
+completeness and the load average. The machine may be shared: CPU-seconds per period are
+what to compare; wall-clock figures (RTF) are upper bounds of an idle machine's.
 
 Caveat of the split: py-spy counts a thread as active while it is runnable, also when the
 kernel has just preempted it for the process it woke (a publish wakes each subscriber's
@@ -44,7 +45,6 @@ import pstats
 import re
 import shutil
 import signal
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -57,7 +57,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "bench"))
 
 from demo_run import DEMO_TIMEOUT, demo_processes, shown  # noqa: E402
-from results import load_average, machine, write_section  # noqa: E402
+from results import Run, load_average  # noqa: E402
 
 PERIOD = 0.01  # s, the bridge's control period
 TICK = os.sysconf("SC_CLK_TCK")
@@ -271,60 +271,12 @@ def run_once(
             "samples": samples, "out": out, "load": (load0, load_average())}  # fmt: skip
 
 
-def ms(x: float) -> str:
-    return f"{x:.2f}"
-
-
-def report(runs: list[dict], duration: float, options: list[str], label: str) -> str:
-    """The markdown section: CPU per period per process (medians over runs), RTFs."""
-    names = [n for n in (*NODES, DEMO) if any(n in r["cpu"] and r["cpu"][n] for r in runs)]
-    head = ["process", "CPU ms/period", "main thread", "DDS threads", "other threads",
-            *CATEGORIES]  # fmt: skip
-    rows, total = [], []
-    for name in names:
-        per = defaultdict(list)
-        for r in runs:
-            c = r["cpu"].get(name)
-            if not c or r["periods"] <= 0:
-                continue
-            k = 1e3 / r["periods"]
-            for kind in ("main", "dds", "threads"):
-                per[kind].append(c[kind] * k)
-            per["total"].append(sum(c.values()) * k)
-            counts = r["samples"].get(name, {})
-            active = sum(counts.values())
-            for cat in CATEGORIES:
-                share = counts.get(cat, 0) / active if active else float("nan")
-                per[cat].append(share * c["main"] * k)
-        med = {k: statistics.median(v) for k, v in per.items()}
-        total.append(med["total"])
-        cats = [ms(med[c]) if med[c] == med[c] else "—" for c in CATEGORIES]
-        rows.append([name, f"**{ms(med['total'])}**", ms(med["main"]), ms(med["dds"]),
-                     ms(med["threads"]), *cats])  # fmt: skip
-    rows.append(["**all**", f"**{ms(sum(total))}**", *[""] * (len(head) - 2)])
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    lines += ["| " + " | ".join(r) + " |" for r in rows]
-    rtfs = [r["summary"]["real_time_factor"] for r in runs]
-    per_run = "; ".join(
-        f"RTF {r['summary']['real_time_factor']:.2f} ({r['summary']['run_wall_s']:.1f} s wall, "
-        f"start-up {r['summary']['startup_wall_s']:.1f} s, bag complete "
-        f"{r['summary']['recording_complete']}, exit {r['status']}, load {r['load'][0]} → "
-        f"{r['load'][1]}, `{shown(r['out'])}`)"
-        for r in runs
-    )
-    legend = "\n".join(f"- {k}: {v}" for k, v in CATEGORIES.items())
-    opts = " ".join(options)
-    return "\n\n".join([
-        f"### Loop profile: {label}",
-        f"{machine()}; `python bench/loop_profile.py --duration {duration:g}"
-        f"{' ' + opts if opts else ''}`, {len(runs)} run(s) of `vtrack demo` in lockstep "
-        f"(start-up excluded); median real-time factor **{statistics.median(rtfs):.2f}**. "
-        f"Runs: {per_run}.",
-        "CPU milliseconds per 10 ms control period (medians over the runs; /proc per thread; "
-        "the main thread split by py-spy's active samples, 100 Hz):",
-        "\n".join(lines),
-        "Categories:\n\n" + legend,
-    ])  # fmt: skip
+def run_data(r: dict) -> dict:
+    """What the data file keeps of one run: the figures the template shows."""
+    keep = ("real_time_factor", "run_wall_s", "startup_wall_s", "recording_complete")
+    return {"summary": {k: r["summary"].get(k) for k in keep}, "status": r["status"],
+            "cpu": r["cpu"], "periods": r["periods"], "samples": r["samples"],
+            "out": shown(r["out"]), "load": list(r["load"])}  # fmt: skip
 
 
 def simulate_child(runs: int) -> int:
@@ -407,10 +359,9 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--duration", type=float, default=10.0, help="sim s of each demo")
     p.add_argument("--runs", type=int, default=1, help="demo runs (medians are reported)")
-    p.add_argument("--label", default="current", help="section name suffix, e.g. before/after")
+    p.add_argument("--label", default="current", help="data name suffix for another tree")
     p.add_argument("--no-spy", action="store_true", help="CPU from /proc only (no py-spy)")
     p.add_argument("--demo-option", action="append", default=[], help="passed to vtrack demo")
-    p.add_argument("--out", default=str(ROOT / "runs/results.md"))  # text, not data
     p.add_argument("--dir", default=str(ROOT / "runs/bench-loop-profile"), help="run dirs")
     p.add_argument(
         "--simulate",
@@ -436,6 +387,7 @@ def main(argv: list[str] | None = None) -> int:
         simulate_profile(args.simulate, args.baseline, args.baseline_note)
         return 0
     stamp = time.strftime("%Y%m%d-%H%M%S")
+    run_ = Run("loop_profile", template="loop_profile")
     trees = {args.label: ROOT}
     if args.baseline:  # back to back, baseline first, so both see the same load
         trees = {args.baseline_label or f"{args.label}-baseline": args.baseline.resolve(), **trees}
@@ -452,9 +404,10 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{label}: no run produced a summary", file=sys.stderr)
             return 1
         title = label if trees[label] == ROOT else f"{label} ({args.baseline_note or 'baseline'})"
-        text = report(done, args.duration, args.demo_option, title)
-        print(text)
-        write_section(Path(args.out), f"loop-profile-{label}", text)
+        run_.name = "loop_profile" + ("" if label == "current" else f"_{label}")
+        run_.write({"label": title, "duration_s": args.duration, "options": args.demo_option,
+                    "nodes": [*NODES, DEMO], "categories": CATEGORIES,
+                    "runs": [run_data(r) for r in done]})  # fmt: skip
     return 0
 
 

@@ -109,7 +109,8 @@ class Run:
         }
 
     def write(self, data: dict[str, Any], directory: Path = DATA) -> Path:
-        """Write docs/data/NAME.json; returns its path."""
+        """Write docs/data/NAME.json; returns its path (a run that measures several things
+        writes one file each: set ``name`` between writes)."""
         path = directory / f"{self.name}.json"
         path.parent.mkdir(parents=True, exist_ok=True)
         text = json.dumps(self.record(data), indent=1, ensure_ascii=False, allow_nan=False)
