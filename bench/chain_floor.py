@@ -2,7 +2,6 @@
 
     python bench/chain_floor.py [--periods 1000] [--warmup 100] [--runs 3] [--domain 91]
                                 [--composed] [--recorder] [--executor events|single_threaded]
-                                [--out runs/results.md]
 
 The lockstep loop is a serial chain over topics, one 10 ms period of sim time at a time
 (sim_bridge/node.py, vtrack_ros/nodes/): the bridge publishes period k (camera image 640x400
@@ -44,7 +43,8 @@ per run its minor page faults per period: a process whose allocator hands back a
 the pages of each 768 kB image buffer (glibc trimming the heap or mmap-ing large blocks) takes
 hundreds of faults per period, costing CPU and wall time; which of the two a run gets can
 change from run to run. The children inherit the environment (e.g. ``GLIBC_TUNABLES``, then
-named in the section's header). Writes section ``chain-floor`` of ``--out`` when given.
+named in the data). Writes docs/data/chain_floor.json (bench/templates/chain_floor.py makes
+the tables).
 """
 
 from __future__ import annotations
@@ -54,7 +54,6 @@ import ctypes
 import json
 import os
 import select
-import shlex
 import signal
 import statistics
 import subprocess
@@ -67,7 +66,7 @@ from typing import IO, Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from chain_nodes import DISCOVERY_TIMEOUT, PERIOD_NS, ROLES, child
-from results import load_average, machine, write_section
+from results import Run
 
 PERIOD_MS = PERIOD_NS / 1e6
 TICK = os.sysconf("SC_CLK_TCK")
@@ -258,104 +257,11 @@ def summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
-def roles_text(cfg: Config, values: dict[str, float], fmt: str) -> str:
-    """Per-process figures of one run, in ROLES order (``composed``: the one process)."""
-    if cfg.composed:
-        return format(values["composed"], fmt)
-    return " / ".join(format(values[r], fmt) for r in ROLES if r in values)
-
-
-def report(
-    results: dict[Config, list[dict[str, Any]]], args: argparse.Namespace, load: tuple[str, str]
-) -> str:
-    """The markdown section ``chain-floor``."""
-    head = ["configuration", "median ms/period", "p90 ms", "RTF ceiling (10 ms / mean)",
-            "RTF per run", "CPU ms/period: bridge", "vision", "controller", "recorder",
-            "all processes", "cores busy"]  # fmt: skip
-    rows = []
-    per_run = []
-    notes = []
-    for cfg, runs in results.items():
-        if not runs:
-            rows.append([cfg.label, "no run completed", *[""] * (len(head) - 2)])
-            continue
-        s = summary(runs)
-        cpu = s["cpu"]
-        per_role = (
-            ["(one process)", "", "", ""]
-            if cfg.composed
-            else [f"{cpu[r]:.2f}" if r in cpu else "—" for r in ROLES]
-        )
-        rows.append([
-            cfg.label, f"**{s['median']:.3f}**", f"{s['p90']:.3f}", f"**{s['rtf']:.1f}x**",
-            " / ".join(f"{x:.1f}" for x in s["rtf_runs"]), *per_role, f"{s['cpu_total']:.2f}",
-            f"{s['cpu_total'] / s['mean']:.2f}",
-        ])  # fmt: skip
-        for i, r in enumerate(runs):
-            per_run.append([
-                cfg.label, str(i + 1), f"{statistics.median(r['periods_ms']):.3f}",
-                f"{statistics.fmean(r['periods_ms']):.3f}", roles_text(cfg, r["cpu"], ".2f"),
-                roles_text(cfg, r["faults"], ".0f"),
-            ])  # fmt: skip
-        if len(runs) < args.runs:
-            notes.append(f"{cfg.label}: {args.runs - len(runs)} run(s) failed (see stderr)")
-        if s["stale"]:
-            notes.append(f"{cfg.label}: {s['stale']} effort commands of another period")
-        took = sorted({sum(counts.values()) for counts in s["recorded"]})
-        if took:
-            each = " / ".join(str(t) for t in took)
-            notes.append(
-                f"{cfg.label}: up to its drain of the last effort command, the recorder took "
-                f"{each} messages in {len(s['recorded'])} run(s) "
-                f"({took[-1] / (args.warmup + args.periods):.2f} per period) on "
-                f"{len(s['recorded'][0])} topics"
-            )
-    table = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    table += ["| " + " | ".join(r) + " |" for r in rows]
-    head2 = ["configuration", "run", "median ms", "mean ms",
-             "CPU ms/period (bridge / vision / controller / recorder)",
-             "minor page faults/period (same order)"]  # fmt: skip
-    table2 = ["| " + " | ".join(head2) + " |", "|" + "---|" * len(head2)]
-    table2 += ["| " + " | ".join(r) + " |" for r in per_run]
-    argv = shlex.join(args.argv)
-    tunables = os.environ.get("GLIBC_TUNABLES")
-    text = [
-        "### Chain floor: the lockstep chain's ROS 2 messaging alone",
-        f"{machine()}; load average {load[0]} at the start, {load[1]} at the end; "
-        f"`{'GLIBC_TUNABLES=' + tunables + ' ' if tunables else ''}"
-        f"python bench/chain_floor.py{' ' + argv if argv else ''}`: {args.periods} measured "
-        f"periods after {args.warmup} of warm-up, {args.runs} run(s) per configuration, "
-        "alternating.",
-        "\n".join(table),
-        "What this is: the wall time of one 10 ms control period of the lockstep chain when no "
-        "process does any work but its messaging: the bridge publishes the period's messages "
-        "(a 768 kB rgb8 image, its camera_info, /clock, joint states, ground truth), the "
-        "vision node answers the image with a feature, the controller answers it with the "
-        "effort command (then its state topics), and the bridge waits for that command before "
-        "the next period; same topics, types, sizes, QoS, publish order, subscription kinds, "
-        "/clock time sources and Fast DDS profile as the nodes, no physics, rendering, "
-        "detection or control. The lockstep loop's real-time factor cannot exceed 10 ms / "
-        "this period (the RTF ceiling), before any of that work is added; against the 3x goal "
-        "(3.33 ms per period for the whole chain), the median period is what messaging alone "
-        "takes of that budget. Median and p90 are pooled over the runs; CPU is utime + stime "
-        "of each process (all threads, /proc) between the first and the last measured period, "
-        "median over the runs; cores busy: all processes' CPU per period / the mean period "
-        f"(of the machine's {os.cpu_count()}).",
-        "Per run (minor page faults from /proc over the same periods; a process that maps "
-        "fresh pages for each 768 kB image buffer pays for it in CPU and in the period):",
-        "\n".join(table2),
-    ]
-    if tunables:
-        text.append(
-            "`GLIBC_TUNABLES` (trim and mmap thresholds of 256 MB) keeps freed image buffers in "
-            "the heap: without it this bench's vision process, which drops each image at once, "
-            "is handed fresh pages for some runs' images (hundreds of minor faults a period; run "
-            "without the tunables to see them), while the real vision node takes almost none, "
-            "so with it the floor is the nodes' case."
-        )
-    if notes:
-        text.append("Notes: " + "; ".join(notes) + ".")
-    return "\n\n".join(text)
+def run_stats(r: dict[str, Any]) -> dict[str, Any]:
+    """One run's figures for the data file (its periods summarised, not listed)."""
+    return {"median_ms": statistics.median(r["periods_ms"]),
+            "mean_ms": statistics.fmean(r["periods_ms"]), "cpu": r["cpu"],
+            "faults": r["faults"]}  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -368,10 +274,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--executor", choices=("events", "single_threaded"),
                    help="only this executor (default events)")  # fmt: skip
     p.add_argument("--domain", type=int, default=91, help="ROS_DOMAIN_ID of the nodes")
-    p.add_argument("--out", type=Path, help="results file to write section chain-floor into")
     p.add_argument("--role", choices=(*ROLES, "composed"), help=argparse.SUPPRESS)
     args = p.parse_args(argv)
-    args.argv = argv if argv is not None else sys.argv[1:]
     if args.role:
         args.executor = args.executor or "events"
         return child(args)
@@ -383,7 +287,7 @@ def main(argv: list[str] | None = None) -> int:
         )
     else:
         configs = ALL
-    load0 = load_average()
+    run_ = Run("chain_floor")
     results: dict[Config, list[dict[str, Any]]] = {cfg: [] for cfg in configs}
     failed = False
     for i in range(args.runs):
@@ -405,10 +309,17 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  median {median:.3f} ms, RTF ceiling {rtf:.1f}x ({took:.1f} s)",
                   file=sys.stderr, flush=True)  # fmt: skip
             results[cfg].append(r)
-    text = report(results, args, (load0, load_average()))
-    print(text)
-    if args.out:
-        write_section(args.out, "chain-floor", text)
+    configs_data = []
+    for cfg, runs in results.items():
+        stats = summary(runs) if runs else None
+        if stats:
+            stats["recorded"] = sorted({sum(c.values()) for c in stats["recorded"]})
+            stats["recorded_topics"] = len(runs[0].get("recorded") or {})
+        configs_data.append({"label": cfg.label, "composed": cfg.composed, "summary": stats,
+                             "runs": [run_stats(r) for r in runs]})  # fmt: skip
+    run_.write({"periods": args.periods, "warmup": args.warmup, "runs": args.runs,
+                "glibc_tunables": os.environ.get("GLIBC_TUNABLES"), "cores": os.cpu_count(),
+                "roles": list(ROLES), "configs": configs_data})  # fmt: skip
     return 1 if failed else 0
 
 

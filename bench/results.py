@@ -51,12 +51,6 @@ def load_average() -> str:
     return " ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
-def machine() -> str:
-    """UTC date and time, CPU, core count, as a phrase."""
-    now = datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC")
-    return f"{now}, {cpu_name()}, {os.cpu_count()} cores"
-
-
 def invocation() -> str:
     """This process's command line as a user would type it in the repository."""
     script = Path(sys.argv[0]).resolve()
@@ -117,20 +111,3 @@ class Run:
         path.write_text(text + "\n")
         print(f"wrote {path.relative_to(ROOT) if path.is_relative_to(ROOT) else path}")
         return path
-
-
-def write_section(path: Path, name: str, text: str) -> None:
-    """Put ``text`` between ``<!-- name:start -->`` and ``<!-- name:end -->`` of the file at
-    ``path`` (appended if they are missing). For the benches that still write text, not data
-    (realtime, speed, chain_floor, loop_profile's demo profile): test/test_render.py fails on
-    the figures such a section holds in README.md or docs/*.md, so give them a file of their
-    own (``--out``) until the bench writes data with :class:`Run`."""
-    start, end = f"<!-- {name}:start -->", f"<!-- {name}:end -->"
-    old = path.read_text() if path.exists() else ""
-    block = f"{start}\n{text}\n{end}"
-    if start in old and end in old:
-        new = old[: old.index(start)] + block + old[old.index(end) + len(end) :]
-    else:
-        new = old.rstrip() + "\n\n" + block + "\n"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(new)
