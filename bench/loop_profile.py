@@ -1,7 +1,7 @@
-"""Where the lockstep loop's CPU goes, per node process and control period (issue 15).
+"""Where the lockstep loop's CPU goes, per node process and control period.
 
     python bench/loop_profile.py [--duration 10] [--runs 1] [--label before] [--no-spy]
-                                 [--baseline TREE] [--demo-option=--X ...] [--out docs/results.md]
+                                 [--baseline TREE] [--demo-option=--X ...]
 
 Runs ``vtrack demo --duration D`` (lockstep) ``--runs`` times and, while it runs:
 
@@ -15,10 +15,11 @@ Runs ``vtrack demo --duration D`` (lockstep) ``--runs`` times and, while it runs
   and sorts each stack into a category (:func:`category`); a category's share of the main
   thread's active samples times the main thread's CPU gives its ms per period.
 
-Writes (section ``loop-profile-<label>`` of the results file) per process the CPU ms per
-10 ms control period, the split, the real-time factor of each run (median over runs), the
-bag's completeness and the load average. The machine may be shared: CPU-seconds per period
-are what to compare; wall-clock figures (RTF) are upper bounds of an idle machine's.
+Writes docs/data/loop_profile.json (``loop_profile_<label>.json`` for a baseline tree;
+bench/templates/loop_profile.py makes the table): per process the CPU ms per 10 ms control
+period, the split, the real-time factor of each run (median over runs), the bag's
+completeness and the load average. The machine may be shared: CPU-seconds per period are
+what to compare; wall-clock figures (RTF) are upper bounds of an idle machine's.
 
 Caveat of the split: py-spy counts a thread as active while it is runnable, also when the
 kernel has just preempted it for the process it woke (a publish wakes each subscriber's
@@ -30,7 +31,7 @@ compare runs made back to back.
 a process of its own (with ``--baseline TREE`` alternating with N runs of that tree): the
 real-time factor of its loop (``simulate.run``) on CPU time (what it costs) and on wall time
 (what it got on the shared machine, with its CPU share and the load), and where one more
-run's CPU goes (cProfile, own time per module); section ``simulate-profile``.
+run's CPU goes (cProfile, own time per module): docs/data/simulate_speed.json.
 """
 
 from __future__ import annotations
@@ -42,10 +43,8 @@ import json
 import os
 import pstats
 import re
-import shlex
 import shutil
 import signal
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -58,7 +57,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "bench"))
 
 from demo_run import DEMO_TIMEOUT, demo_processes, shown  # noqa: E402
-from results import load_average, machine, write_section  # noqa: E402
+from results import Run, load_average  # noqa: E402
 
 PERIOD = 0.01  # s, the bridge's control period
 TICK = os.sysconf("SC_CLK_TCK")
@@ -272,60 +271,12 @@ def run_once(
             "samples": samples, "out": out, "load": (load0, load_average())}  # fmt: skip
 
 
-def ms(x: float) -> str:
-    return f"{x:.2f}"
-
-
-def report(runs: list[dict], duration: float, options: list[str], label: str) -> str:
-    """The markdown section: CPU per period per process (medians over runs), RTFs."""
-    names = [n for n in (*NODES, DEMO) if any(n in r["cpu"] and r["cpu"][n] for r in runs)]
-    head = ["process", "CPU ms/period", "main thread", "DDS threads", "other threads",
-            *CATEGORIES]  # fmt: skip
-    rows, total = [], []
-    for name in names:
-        per = defaultdict(list)
-        for r in runs:
-            c = r["cpu"].get(name)
-            if not c or r["periods"] <= 0:
-                continue
-            k = 1e3 / r["periods"]
-            for kind in ("main", "dds", "threads"):
-                per[kind].append(c[kind] * k)
-            per["total"].append(sum(c.values()) * k)
-            counts = r["samples"].get(name, {})
-            active = sum(counts.values())
-            for cat in CATEGORIES:
-                share = counts.get(cat, 0) / active if active else float("nan")
-                per[cat].append(share * c["main"] * k)
-        med = {k: statistics.median(v) for k, v in per.items()}
-        total.append(med["total"])
-        cats = [ms(med[c]) if med[c] == med[c] else "—" for c in CATEGORIES]
-        rows.append([name, f"**{ms(med['total'])}**", ms(med["main"]), ms(med["dds"]),
-                     ms(med["threads"]), *cats])  # fmt: skip
-    rows.append(["**all**", f"**{ms(sum(total))}**", *[""] * (len(head) - 2)])
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    lines += ["| " + " | ".join(r) + " |" for r in rows]
-    rtfs = [r["summary"]["real_time_factor"] for r in runs]
-    per_run = "; ".join(
-        f"RTF {r['summary']['real_time_factor']:.2f} ({r['summary']['run_wall_s']:.1f} s wall, "
-        f"start-up {r['summary']['startup_wall_s']:.1f} s, bag complete "
-        f"{r['summary']['recording_complete']}, exit {r['status']}, load {r['load'][0]} → "
-        f"{r['load'][1]}, `{shown(r['out'])}`)"
-        for r in runs
-    )
-    legend = "\n".join(f"- {k}: {v}" for k, v in CATEGORIES.items())
-    opts = " ".join(options)
-    return "\n\n".join([
-        f"### Loop profile: {label}",
-        f"{machine()}; `python bench/loop_profile.py --duration {duration:g}"
-        f"{' ' + opts if opts else ''}`, {len(runs)} run(s) of `vtrack demo` in lockstep "
-        f"(start-up excluded); median real-time factor **{statistics.median(rtfs):.2f}**. "
-        f"Runs: {per_run}.",
-        "CPU milliseconds per 10 ms control period (medians over the runs; /proc per thread; "
-        "the main thread split by py-spy's active samples, 100 Hz):",
-        "\n".join(lines),
-        "Categories:\n\n" + legend,
-    ])  # fmt: skip
+def run_data(r: dict) -> dict:
+    """What the data file keeps of one run: the figures the template shows."""
+    keep = ("real_time_factor", "run_wall_s", "startup_wall_s", "recording_complete")
+    return {"summary": {k: r["summary"].get(k) for k in keep}, "status": r["status"],
+            "cpu": r["cpu"], "periods": r["periods"], "samples": r["samples"],
+            "out": shown(r["out"]), "load": list(r["load"])}  # fmt: skip
 
 
 def simulate_child(runs: int) -> int:
@@ -362,8 +313,9 @@ def simulate_runs(tree: Path) -> dict:
     return run
 
 
-def simulate_split() -> str:
-    """Own time per module of one ``vtrack simulate`` loop of this tree under cProfile."""
+def simulate_split() -> list[tuple[str, float]]:
+    """Own time share per module of one ``vtrack simulate`` loop of this tree under cProfile:
+    the twelve largest, as (module, fraction of the total)."""
     from vtrack_ros import simulate
 
     gains, sim = simulate.load_config(None)
@@ -379,75 +331,44 @@ def simulate_split() -> str:
             key = "python" if file != "~" else f"built-in {func.strip('<>')}"
         own[key] += tottime
     total = sum(own.values())
-    rows = sorted(own.items(), key=lambda kv: -kv[1])[:12]
-    table = ["| module | own time share |", "|---|---|"]
-    return "\n".join(table + [f"| `{k}` | {100 * v / total:.1f} % |" for k, v in rows])
+    return [(k, v / total) for k, v in sorted(own.items(), key=lambda kv: -kv[1])[:12]]
 
 
-def simulate_profile(runs: int, baseline: Path | None, note: str, argv: str) -> str:
+def simulate_profile(runs: int, baseline: Path | None, note: str) -> None:
     """``vtrack simulate`` (defaults) ``runs`` times, each loop in a process of its own, runs of
     the baseline tree (if any) alternating with this tree's so both see the same load: their
-    real-time factors on CPU and on wall time; then a cProfile split of this tree's loop.
+    wall and CPU times; then a cProfile split of this tree's loop. Writes
+    docs/data/simulate_speed.json (bench/templates/simulate_speed.py).
 
     The machine is shared: a loop's CPU time is what it costs, its wall time what it got
     (CPU share = CPU / wall, the fraction of a core it ran on), so the CPU figure is the one
     to compare and the wall figure is reported beside it with the share and the load."""
-    from provenance import code_version
+    from results import Run
 
+    run_ = Run("simulate_speed")
     trees = {"this tree": ROOT} | ({"baseline": baseline} if baseline else {})
-    load0, version = load_average(), code_version()
     done: dict[str, list[dict]] = {name: [] for name in trees}
     for _ in range(runs):
         for name, tree in reversed(trees.items()):  # baseline first
             done[name].append(simulate_runs(tree))
-    split = simulate_split()
-    sim = done["this tree"][0]["sim"]
-    table = [
-        "| tree | run | wall s | CPU s | RTF wall | RTF CPU | CPU share | load (1 min) |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
-    lines = []
-    for name, rs in done.items():
-        for i, r in enumerate(rs):
-            table.append(
-                f"| {name} | {i + 1} | {r['wall']:.2f} | {r['cpu']:.2f} | {sim / r['wall']:.1f} "
-                f"| {sim / r['cpu']:.1f} | {100 * r['cpu'] / r['wall']:.0f} % | {r['load']:.1f} |"
-            )
-        wall = statistics.median(r["wall"] for r in rs)
-        cpu = statistics.median(r["cpu"] for r in rs)
-        what = version if name == "this tree" else f"`{baseline}`{f', {note}' if note else ''}"
-        lines.append(
-            f"- {name} ({what}): real-time factor on CPU time **{sim / cpu:.1f}×** (median; best "
-            f"{sim / min(r['cpu'] for r in rs):.1f}×), on wall time {sim / wall:.1f}× (median; "
-            f"the loop ran on {100 * cpu / wall:.0f} % of a core)."
-        )
-    return "\n\n".join([
-        "### `vtrack simulate` loop",
-        f"{machine()}; `python bench/loop_profile.py {argv}`; load average {load0} at the "
-        f"start, {load_average()} at the end. Default settings (3-DOF arm, {sim:g} s circle, "
-        f"plant 1 kHz, controller 100 Hz), {runs} runs of `simulate.run` per tree (the loop; "
-        "imports and file output excluded), each in a process of its own"
-        + (", the two trees alternating so that both see the same load" if baseline else "")
-        + ". The machine is shared: CPU time is what the loop costs, wall time what it got "
-        "(CPU share: the fraction of a core it ran on).",
-        "\n".join(lines),
-        "\n".join(table),
-        "Own time per module of one more run of this tree under cProfile (its overhead "
-        "inflates Python-level calls):",
-        split,
-    ])  # fmt: skip
+    run_.write({"runs": done, "baseline": str(baseline) if baseline else None,
+                "baseline_note": note, "split": simulate_split()})  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--duration", type=float, default=10.0, help="sim s of each demo")
     p.add_argument("--runs", type=int, default=1, help="demo runs (medians are reported)")
-    p.add_argument("--label", default="current", help="section name suffix, e.g. before/after")
+    p.add_argument("--label", default="current", help="data name suffix for another tree")
     p.add_argument("--no-spy", action="store_true", help="CPU from /proc only (no py-spy)")
     p.add_argument("--demo-option", action="append", default=[], help="passed to vtrack demo")
-    p.add_argument("--out", default=str(ROOT / "docs/results.md"))
     p.add_argument("--dir", default=str(ROOT / "runs/bench-loop-profile"), help="run dirs")
-    p.add_argument("--simulate", type=int, metavar="N", help="profile vtrack simulate instead")
+    p.add_argument(
+        "--simulate",
+        type=int,
+        metavar="N",
+        help="time N runs of vtrack simulate instead (docs/data/simulate_speed.json)",
+    )
     p.add_argument("--simulate-child", type=int, metavar="N", help=argparse.SUPPRESS)
     p.add_argument(
         "--baseline",
@@ -463,12 +384,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.simulate_child:
         return simulate_child(args.simulate_child)
     if args.simulate:
-        shown_argv = shlex.join(argv if argv is not None else sys.argv[1:])
-        text = simulate_profile(args.simulate, args.baseline, args.baseline_note, shown_argv)
-        print(text)
-        write_section(Path(args.out), "simulate-profile", text)
+        simulate_profile(args.simulate, args.baseline, args.baseline_note)
         return 0
     stamp = time.strftime("%Y%m%d-%H%M%S")
+    run_ = Run("loop_profile", template="loop_profile")
     trees = {args.label: ROOT}
     if args.baseline:  # back to back, baseline first, so both see the same load
         trees = {args.baseline_label or f"{args.label}-baseline": args.baseline.resolve(), **trees}
@@ -485,9 +404,10 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{label}: no run produced a summary", file=sys.stderr)
             return 1
         title = label if trees[label] == ROOT else f"{label} ({args.baseline_note or 'baseline'})"
-        text = report(done, args.duration, args.demo_option, title)
-        print(text)
-        write_section(Path(args.out), f"loop-profile-{label}", text)
+        run_.name = "loop_profile" + ("" if label == "current" else f"_{label}")
+        run_.write({"label": title, "duration_s": args.duration, "options": args.demo_option,
+                    "nodes": [*NODES, DEMO], "categories": CATEGORIES,
+                    "runs": [run_data(r) for r in done]})  # fmt: skip
     return 0
 
 
