@@ -10,6 +10,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 import yaml
+from damped_arm import CAMERA, JOINTS, write_damped_arm
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
 from rcl_interfaces.msg import ParameterType, ParameterValue
@@ -511,3 +512,25 @@ def test_realtime_startup_feature_holds_physics_until_a_feature(processes, probe
     log = processes.log(proc)
     assert proc.returncode == 0, log
     assert probe.got[topics.JOINT_STATES][-1].position[1] > 0.01  # then physics ran (sags)
+
+
+@pytest.mark.timeout(60)
+def test_a_physics_state_that_is_not_finite_stops_the_bridge_naming_the_joint(processes, tmp_path):
+    """A generated arm whose wrist has no inertia or damping (armature on its base joint: the
+    bridge computes q̈ with pinocchio, 0/0 there): one error naming the time and the joint,
+    then the node ends, exit 1, without a traceback."""
+    path = write_damped_arm(
+        tmp_path, damping=0.0, wrist_mass=0.0, camera_mass=0.0, armature=(0.01, 0.0, 0.0)
+    )
+    proc = processes.node(
+        "sim_bridge", "-p", "renderer:=fast", "-p", "startup_timeout:=1.0",
+        "-p", "lockstep_timeout:=0.2", "-p", f"urdf:={path}", "-p", f"camera_link:={CAMERA}",
+        "-p", f"joints:=[{', '.join(JOINTS)}]", "-p", "initial_positions:=[0.0, 0.0, 0.0]",
+    )  # fmt: skip
+    proc.wait(timeout=40)
+    log = processes.log(proc)
+    assert proc.returncode == 1, log
+    errors = [line for line in log.splitlines() if "[ERROR]" in line]
+    assert len(errors) == 1, log
+    assert "Bullet: state not finite at t = 0.001 s (joint wrist_roll: no inertia" in errors[0]
+    assert "FATAL" not in log and "Traceback" not in log
