@@ -6,9 +6,9 @@
 12 s lockstep, the paper's controller on the circle); its figure becomes docs/demo_figure.png
 and its summary.json the paragraph under it (bench/templates/readme_demo.py).
 
-``own-arm`` (docs/data/readme_own_arm.json): the "On your own arm" recipe run on an arm no file
-in config/robots/ ships, the Unitree Z1 of example-robot-data. Its only input is the
-hand-written robot description docs/examples/z1.yaml; the bench runs the commands a user
+``own-arm`` (docs/data/readme_own_arm.json): the "On your own arm" recipe run on the Unitree Z1
+of example-robot-data. Its only input is the robot description config/robots/z1.yaml, written
+by hand from the recipe alone; the bench runs the commands a user
 would (``vtrack simulate`` with exact and 0.5x parameters, ``no_adaptation`` for comparison,
 ``vtrack demo --robot`` through the whole ROS 2 stack, ``vtrack plot`` on its bag, which
 gives docs/own_arm.png) with the shipped config/controller.yaml, and keeps the YAML, the
@@ -39,7 +39,7 @@ from results import Run
 
 from vtrack_ros.core.description import load_description
 
-Z1 = Path("docs/examples/z1.yaml")  # relative to ROOT, as the README's commands name it
+Z1 = Path("config/robots/z1.yaml")  # relative to ROOT, as the README's commands name it
 SIM_TIMEOUT = 600.0  # wall s for one vtrack simulate / vtrack plot
 
 
@@ -73,7 +73,7 @@ def part_demo(runs: Path) -> tuple[float, bool]:
 
 
 # ------------------------------------------------------------------------------ own arm: Z1
-SIM_RUNS = {  # name: extra options of `vtrack simulate --robot docs/examples/z1.yaml`
+SIM_RUNS = {  # name: extra options of `vtrack simulate --robot config/robots/z1.yaml`
     "exact": [],
     "half": ["--param-scale", "0.5"],
     "half-no-adaptation": ["--param-scale", "0.5", "--controller", "no_adaptation"],

@@ -190,6 +190,8 @@ CASES = [  # node, parameters (YAML), what the error line must name
     ("vision", "min_area: 0.0", "'min_area'"),
     ("vision", "method: sonar", "'method'"),
     ("sim_bridge", "initial_positions: [0.0, 0.0]", "'initial_positions'"),
+    ("sim_bridge", "joints: [joint3, joint1, joint2]", "'joints'"),  # not root to tip
+    ("sim_bridge", "urdf: /nonexistent/arm.urdf", "'urdf'"),
     ("sim_bridge", "urdf: {urdf}", "'camera_frame'"),
     ("sim_bridge", "control_period: fast", "'control_period'"),
     (

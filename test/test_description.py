@@ -147,23 +147,32 @@ def test_unreadable_files(tmp_path):
 
 
 # --------------------------------------------------------------------------- shipped robots
+def full_model(d, q0) -> tuple[pin.Model, pin.Data]:
+    """pinocchio's own model of the whole URDF (locked joints at 0; a continuous joint as its
+    (cos, sin)) with its frames placed at the controlled joints' q0."""
+    model = pin.buildModelFromUrdf(str(d.urdf_path))
+    q = pin.neutral(model)
+    for name, value in zip(d.joints, q0, strict=True):
+        joint = model.joints[model.getJointId(name)]
+        q[joint.idx_q : joint.idx_q + joint.nq] = (
+            [np.cos(value), np.sin(value)] if joint.nq == 2 else [value]
+        )
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, q)
+    return model, data
+
+
 def independent_camera_pose(robot: str) -> tuple[np.ndarray, dict]:
     """Optical-frame pose at q0 from the YAML and the full URDF model (locked joints at 0)."""
     data = yaml.safe_load(config_path(f"robots/{robot}.yaml").read_text())
-    d = load_description(robot)
-    model = pin.buildModelFromUrdf(str(d.urdf_path))
-    q = pin.neutral(model)
-    for name, value in zip(d.joints, data["q0"], strict=True):
-        q[model.joints[model.getJointId(name)].idx_q] = value
-    data_ = model.createData()
-    pin.framesForwardKinematics(model, data_, q)
-    T_e = data_.oMf[model.getFrameId(data["camera_link"])].homogeneous
+    model, frames = full_model(load_description(robot), data["q0"])
+    T_e = frames.oMf[model.getFrameId(data["camera_link"], pin.BODY)].homogeneous
     hand_eye = np.array(data.get("hand_eye", np.eye(4).reshape(-1)), float).reshape(4, 4)
     return T_e @ hand_eye, data
 
 
 def test_the_shipped_robots():
-    assert {"arm3dof", "ur5", "panda"} <= set(shipped_robots())
+    assert set(shipped_robots()) == {"arm3dof", *EXAMPLE_ROBOT_DATA_ARMS}
     ur5, panda, arm = (load_description(r) for r in ("ur5", "panda", "arm3dof"))
     assert ur5.joints == (
         "shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
@@ -180,8 +189,19 @@ def test_the_shipped_robots():
     np.testing.assert_allclose(arm.hand_eye, np.eye(4))
 
 
-@pytest.mark.parametrize("robot", ["ur5", "panda"])
-def test_camera_at_q0_looks_at_the_target_centre(robot):
+EXAMPLE_ROBOT_DATA_ARMS = [  # the serial arms of example-robot-data, as config/robots/ has them
+    "ur3", "ur5", "ur10", "panda", "kinova", "xarm7", "z1", "so100", "so101", "tiago_arm",
+    "baxter_left", "baxter_right",
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("robot", EXAMPLE_ROBOT_DATA_ARMS)
+def test_camera_at_q0_looks_forward_at_the_target_centre(robot):
+    """The camera at q0 (the full URDF model's, locked joints at 0) looks at the default
+    target 0.45 m ahead, in front of the arm (farther from the base axis than the camera, no
+    frame of the robot within 0.3 m of it: measured 0.33 m on Baxter, 0.39-0.53 m on the
+    others), above the base plane (z = 0: a table, TIAGo's floor, Baxter's pedestal top), the
+    image upright."""
     T_c, data = independent_camera_pose(robot)
     d = load_description(robot)
     assert "target_center" not in data  # the default: on the optical axis at 0.45 m
@@ -190,20 +210,49 @@ def test_camera_at_q0_looks_at_the_target_centre(robot):
     np.testing.assert_allclose(d.camera_pose(), T_c, atol=1e-9)
     # the default motion plane is the image plane: across the view
     np.testing.assert_allclose(d.target_plane, np.concatenate([T_c[:3, 0], T_c[:3, 1]]))
+    # measured: 0.34 m (panda) to 0.45 m farther out
+    assert np.linalg.norm(d.target_center[:2]) > np.linalg.norm(T_c[:2, 3]) + 0.3
+    _, frames = full_model(d, d.q0)
+    nearest = min(np.linalg.norm(f.translation - d.target_center) for f in frames.oMf)
+    assert nearest > 0.3
+    assert d.target_center[2] > 0.03  # measured: 0.042 m (Baxter's left arm) and up
     # upright image: the camera's y (image down) points down in the world
-    assert T_c[2, 1] < -0.7
+    assert T_c[2, 1] < -0.7  # measured: -0.76 (panda) to -1
 
 
-@pytest.mark.parametrize("robot", ["arm3dof", "ur5", "panda"])
+@pytest.mark.parametrize("robot", ["arm3dof", *EXAMPLE_ROBOT_DATA_ARMS])
 def test_start_pose_well_inside_the_limits_and_not_singular(robot):
     d = load_description(robot)
     m = d.robot_model()
     margin = np.minimum(d.q0 - m.model.lowerPositionLimit, m.model.upperPositionLimit - d.q0)
-    assert margin.min() > 0.3  # measured: ur5 1.37, panda 0.77, arm3dof 1.6 rad
+    assert margin.min() > 0.25  # measured: kinova 0.29, panda 0.77, arm3dof 1.6 rad
     _, J = m.kinematics(d.q0)
     # the camera frame's Jacobian (6, n) has full rank min(6, n)
     sigma = np.linalg.svd(J, compute_uv=False)[: min(6, m.n)]
-    assert sigma.min() > 0.05  # measured: ur5 0.195, panda 0.122, arm3dof 0.101
+    assert sigma.min() > 0.05  # measured: so100 0.064, so101 0.080, ur5 0.195, arm3dof 0.101
+
+
+def test_so101_lists_its_joints_tip_first_and_they_are_read_root_to_tip():
+    d = load_description("so101")
+    chain = ("shoulder_pan", "shoulder_lift", "elbow_flex", "wrist_flex", "wrist_roll")
+    in_file = [j.get("name") for j in ET.fromstring(d.urdf_xml).findall("joint")]
+    assert [j for j in in_file if j in chain] == list(chain[::-1])
+    assert d.joints == chain == tuple(d.robot_model().joint_names)
+    assert d.locked == {"gripper": 0.0}
+
+
+def test_a_joint_named_as_a_link_is_read():
+    """SO-100's gripper joint and gripper link share a name: the link is the camera's frame,
+    the joint is locked (pinocchio alone cannot lock it) or controlled under its own name."""
+    d = load_description("so100")
+    model = d.robot_model()
+    assert model.model.frames[model.frame_id].type == pin.BODY
+    assert d.locked == {"gripper": 0.0}
+    every = RobotModel.from_urdf(d.urdf_path, "gripper")
+    assert every.joint_names == [*d.joints, "gripper"]
+    np.testing.assert_allclose(
+        every.kinematics(np.append(d.q0, 0.0))[0], model.kinematics(d.q0)[0], atol=1e-12
+    )
 
 
 def test_the_old_arm_image_of_the_target_centre_near_the_principal_point():

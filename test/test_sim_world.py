@@ -288,7 +288,7 @@ def description_world(robot: str, **changes) -> World:
     return World(replace(WorldConfig.of(load_description(robot)), **changes))
 
 
-@pytest.fixture(scope="module", params=["ur5", "panda"])
+@pytest.fixture(scope="module", params=["ur5", "panda", "kinova", "so101", "so100"])
 def robot_world(request):
     with description_world(request.param) as world:
         yield request.param, world

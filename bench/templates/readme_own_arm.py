@@ -56,9 +56,10 @@ def render(record: dict) -> str:
     z1, sims, demo, commands = d["description"], d["sims"], d["demo"], d["commands"]
     locked = ", ".join(f"`{j}`" for j in d["locked"]) or "none"
     intro = (
-        "The recipe, run on an arm that no file in `config/robots/` ships: the Unitree Z1 of "
+        "The recipe, run on the Unitree Z1 of "
         f"`example-robot-data` ({d['joints']} joints controlled, {locked} locked). Its "
-        f"only input is the robot description `{z1}`, written by hand: step 1's URDF (as "
+        f"only input is the robot description `{z1}`, written by hand from the recipe alone: "
+        "step 1's URDF (as "
         "installed, its `package://` URI), joints and camera mount (`camera_link`, `hand_eye`), "
         "and a start pose `q0` where the camera looks at the target (by default the target "
         "moves 0.45 m along the optical axis at `q0`, in the image plane)."

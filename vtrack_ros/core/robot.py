@@ -79,21 +79,36 @@ def _transmission_armature(xml: str, joint_names: list[str]) -> np.ndarray:
     return armature
 
 
-def _pinocchio_model(xml: str) -> tuple[pin.Model, dict[str, str]]:
-    """pinocchio's model of a URDF, and its mimic joints {joint: the joint it mimics}.
+ALIAS = "#joint"  # appended to a joint's name that is also a link's, inside pinocchio only
+
+
+def _pinocchio_model(xml: str) -> tuple[pin.Model, dict[str, str], dict[str, str]]:
+    """pinocchio's model of a URDF, its mimic joints {joint: the joint it mimics} and the
+    joints renamed inside the model {model name: URDF name}.
 
     A ``continuous`` joint is read as a revolute joint without position limits (±inf), so q is
     its angle as for Bullet and in joint states (pinocchio's own continuous joint has
-    q = (cos, sin), nq = 2 ≠ nv = 1). Mimic joints are built as independent joints.
+    q = (cos, sin), nq = 2 ≠ nv = 1). Mimic joints are built as independent joints. A joint
+    named as a link (SO-100's ``gripper``) is renamed with :data:`ALIAS`: pinocchio cannot
+    lock joints of a model where two frames share a name.
     """
     try:
         root = ET.fromstring(xml)
     except ET.ParseError as exc:
         raise ModelError(f"cannot parse URDF: {exc}", key="urdf") from None
+    links = {link.get("name") for link in root.findall("link")}
+    alias = {f"{j.get('name')}{ALIAS}": j.get("name") for j in root.iter("joint")}
+    alias = {k: v for k, v in alias.items() if v in links}
     continuous, mimic = [], {}
     for joint in root.findall("joint"):
+        if joint.get("name") in links:
+            joint.set("name", joint.get("name") + ALIAS)
         if joint.find("mimic") is not None:
-            mimic[joint.get("name")] = joint.find("mimic").get("joint")
+            mimic[alias.get(joint.get("name"), joint.get("name"))] = joint.find("mimic").get(
+                "joint"
+            )
+            if joint.find("mimic").get("joint") in links:
+                joint.find("mimic").set("joint", joint.find("mimic").get("joint") + ALIAS)
         if joint.get("type") == "continuous":
             joint.set("type", "revolute")
             limit = joint.find("limit")
@@ -103,7 +118,8 @@ def _pinocchio_model(xml: str) -> tuple[pin.Model, dict[str, str]]:
             limit.set("upper", "0")
             continuous.append(joint.get("name"))
     try:
-        model = pin.buildModelFromXML(ET.tostring(root, encoding="unicode") if continuous else xml)
+        edited = continuous or alias
+        model = pin.buildModelFromXML(ET.tostring(root, encoding="unicode") if edited else xml)
     except (RuntimeError, ValueError) as exc:
         raise ModelError(f"cannot parse URDF: {exc}", key="urdf") from None
     lower, upper = model.lowerPositionLimit.copy(), model.upperPositionLimit.copy()
@@ -111,13 +127,14 @@ def _pinocchio_model(xml: str) -> tuple[pin.Model, dict[str, str]]:
         index = model.joints[model.getJointId(name)].idx_q
         lower[index], upper[index] = -np.inf, np.inf
     model.lowerPositionLimit, model.upperPositionLimit = lower, upper
-    return model, mimic
+    return model, mimic, alias
 
 
 def urdf_joints(urdf: str | Path) -> list[str]:
     """The URDF's movable joints in pinocchio's order, the order of every joint vector:
     depth first from the root link, so each chain root to tip (whatever the file's order)."""
-    return list(_pinocchio_model(_urdf_text(urdf))[0].names)[1:]
+    model, _, alias = _pinocchio_model(_urdf_text(urdf))
+    return [alias.get(name, name) for name in list(model.names)[1:]]
 
 
 @dataclass
@@ -176,8 +193,9 @@ class RobotModel:
         (a Panda's fingers: closed).
         """
         xml = _urdf_text(urdf)
-        model, mimic = _pinocchio_model(xml)
-        names = list(model.names)[1:]
+        model, mimic, alias = _pinocchio_model(xml)
+        inside = {name: key for key, name in alias.items()}  # URDF name -> the model's
+        names = [alias.get(name, name) for name in list(model.names)[1:]]
         if joints is not None:
             unknown = [j for j in joints if j not in names]
             if unknown:
@@ -193,7 +211,7 @@ class RobotModel:
                     key="joints",
                 )
         if joints is not None:
-            lock = [model.getJointId(j) for j in names if j not in joints]
+            lock = [model.getJointId(inside.get(j, j)) for j in names if j not in joints]
             if lock:
                 q_lock = np.clip(
                     pin.neutral(model), model.lowerPositionLimit, model.upperPositionLimit
@@ -203,8 +221,11 @@ class RobotModel:
                         raise ModelError(
                             f"locked joint {name!r} is not a locked joint of the URDF", key="q0"
                         )
-                    q_lock[model.joints[model.getJointId(name)].idx_q] = value
+                    q_lock[model.joints[model.getJointId(inside.get(name, name))].idx_q] = value
                 model = pin.buildReducedModel(model, lock, q_lock)
+        for index, name in enumerate(model.names):
+            if name in alias:  # the joint frame keeps the alias, so link names stay unique
+                model.names[index] = alias[name]
         names = list(model.names)[1:]
         model.armature = (
             _transmission_armature(xml, names) if armature is None else np.asarray(armature, float)

@@ -1,4 +1,5 @@
-# Unitree Z1 of example-robot-data (its URDF as installed): an arm no config/robots/ file ships.
+# Unitree Z1 of example-robot-data (its URDF as installed), written from the README's recipe
+# "On your own arm" alone, a camera on the flange.
 urdf: package://example-robot-data/robots/z1_description/urdf/z1.urdf
 # the six arm joints; the gripper (jointGripper) is not listed, so it is locked at 0 (closed)
 joints: [joint1, joint2, joint3, joint4, joint5, joint6]
