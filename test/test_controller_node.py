@@ -8,6 +8,7 @@ import time
 import numpy as np
 import pytest
 import rclpy
+import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, Vector3Stamped
 from rclpy.executors import SingleThreadedExecutor
@@ -519,12 +520,19 @@ def test_bad_parameters_are_refused_naming_them(context, params: dict, name: str
 
 @pytest.mark.parametrize("config", ["controller.yaml", "paper.yaml", "paper_as_printed.yaml"])
 def test_shipped_parameter_files_load(config: str) -> None:
+    """The node starts on each shipped file and holds every value the file gives."""
+    path = config_path(config)
+    given = yaml.safe_load(path.read_text())["controller"]["ros__parameters"]
     ctx = rclpy.Context()
-    rclpy.init(args=["--ros-args", "--params-file", str(config_path(config))], context=ctx)
+    rclpy.init(args=["--ros-args", "--params-file", str(path)], context=ctx)
     try:
         node = ControllerNode(context=ctx)
-        assert node.get_parameter("K1").value is not None
+        held = {name: node.get_parameter(name).value for name in given}
         node.destroy_node()
+        for name, value in given.items():
+            got = [] if held[name] is None else held[name]  # rclpy: an empty list is NOT_SET
+            got = list(got) if isinstance(got, list | tuple) or hasattr(got, "tolist") else got
+            assert got == value, (config, name, got, value)
     finally:
         rclpy.try_shutdown(context=ctx)
 

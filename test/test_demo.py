@@ -120,8 +120,10 @@ def alive_with(text: str) -> list[str]:
 def test_default_demo_converges_and_its_bag_reads_back(processes, tmp_path: Path) -> None:
     out = tmp_path / "run"
     duration = 8.0
+    started = time.monotonic()
     proc = demo(processes, out, "--duration", str(duration))
     assert finish(processes, proc, 150) == 0, processes.log(proc)
+    wall = time.monotonic() - started
 
     s = json.loads((out / "summary.json").read_text())
     assert not s["diverged"]
@@ -129,7 +131,11 @@ def test_default_demo_converges_and_its_bag_reads_back(processes, tmp_path: Path
     assert s["image_error_max_px"] < 2.0
     assert s["settle_time_s"] is not None and s["settle_time_s"] < 1.0
     assert s["settle_s"] == pytest.approx(duration / 2, abs=0.02)
-    assert 0 < s["real_time_factor"] < 100
+    # the real-time factor is the sim time over the wall time of the run proper (first to
+    # last image error the demo saw), which lies within the demo's own wall time: measured RTF
+    # 0.81-0.97 over 8.2-9.9 wall s, sim span 7.97-7.98 s (the first sample is polled late)
+    assert 0 < s["run_wall_s"] < wall
+    assert s["real_time_factor"] * s["run_wall_s"] == pytest.approx(duration, abs=0.1)
     assert s["control_periods_missed"] == 0
     assert (s["time_mode"], s["trajectory"], s["interrupted"]) == ("lockstep", "circle", False)
     # the bag reads back whole; the periods it holds are consecutive, to the last one

@@ -179,10 +179,13 @@ def test_target_outrunning_the_arm_holds_and_resumes_when_it_is_back(system, tmp
     t_q, q = sim(rec, "joint_position")
     during = q[(t_q >= holds[0]) & (t_q < resumes[0])]
     drift = np.abs(during - during[0]).max(axis=0)
+    # the arm stops where it lost the target: the yaw joint runs on a little (its speed at the
+    # loss against STIFFNESS and the damping), the others stay. Measured [0.0157 <1e-5 <1e-5] rad.
+    assert np.all(drift < [0.03, 1e-4, 1e-4]), drift
     settle = reconverged(rec, 4.5)  # once the target stands still again
     assert settle < 1.0
     print(f"target gone {gone:.2f} s, hold {holds[0]:.2f} s ({why}), seen again {back:.2f} s, "
-          f"{n} hold periods, max joint drift in hold {drift.round(3)} rad, settled "
+          f"{n} hold periods, max joint drift in hold {drift.round(5)} rad, settled "
           f"{settle:.2f} s after it stopped, peak {peak.round(4)}")  # fmt: skip
 
 

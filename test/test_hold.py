@@ -12,11 +12,16 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
-from system import System, offsets_csv
+import yaml
+from system import ROBOT, System, offsets_csv
+
+from vtrack_ros.paths import config_path
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
-MAX_DRIFT = 0.05  # rad: issue 13's bound on the joints' motion in hold
 SAG = 2e-3  # rad: measured 0.9 mrad (joints 2, 3 after the loss; joint 1 once at rest)
+HOLD_DAMPING = yaml.safe_load(config_path("controller.yaml").read_text())["controller"][
+    "ros__parameters"
+]["hold_damping"]  # N m s/rad
 
 
 @pytest.fixture
@@ -51,18 +56,20 @@ def test_violent_target_loss_holds_the_arm_without_stiffness(system, tmp_path):
     start = min(holds)
     during, qd_during = q.v[q.t >= start], qd.v[qd.t >= start]
     assert len(during) > 150  # ~2 s of hold in the bag
-    # the yaw joint (1, no gravity) coasts on the speed it had when the target was lost (the
-    # controller pursues the last seen motion until feature_timeout): measured 0.043 rad when
-    # the hold began at the image border, 0.27 rad when it began on the timeout (q̇ 2.7 rad/s);
-    # hold_damping sets it. Gravity does not pull the arm: joints 2 and 3 moved 0.9 mrad.
+    # the yaw joint (1, no gravity) coasts on the speed it had when the hold began, braked by
+    # the hold's damping alone: H₁₁ q̈₁ = −d q̇₁ (as much as gravity is compensated) runs
+    # H₁₁ |q̇₁(0)| / d before it stops. Measured: q̇₁(0) 0.449 rad/s, coast 0.043 rad against
+    # 0.0498 rad of that estimate. Gravity does not pull the arm: joints 2 and 3 moved 0.9 mrad.
     coast = np.abs(during - during[0]).max(axis=0)
+    damped = ROBOT.mass_matrix(during[0])[0, 0] * abs(qd_during[0, 0]) / HOLD_DAMPING
     rest = int(np.argmax(np.abs(qd_during).max(axis=1) < 0.01))  # first sample at rest
     assert rest > 0 or np.abs(qd_during[0]).max() < 0.01, "the arm never came to rest"
     sag = np.abs(during[rest:] - during[rest]).max(axis=0)
     print(
         f"hold from {start:.2f} s, q̇ then {qd_during[0].round(3)} rad/s, coast "
-        f"{coast.round(4)} rad, at rest after {rest * 0.01:.2f} s, then moved {sag.round(4)} rad"
+        f"{coast.round(4)} rad (damped coast {damped:.4f} rad), at rest after {rest * 0.01:.2f} "
+        f"s, then moved {sag.round(4)} rad"
     )
     assert np.all(coast[1:] < SAG), coast  # the joints that carry the arm's weight
-    assert np.all(sag < SAG), sag  # once stopped, no joint sags (issue 13: < MAX_DRIFT)
-    assert coast[0] < MAX_DRIFT or np.abs(qd_during[0, 0]) > 1.0, (coast, qd_during[0])
+    assert np.all(sag < SAG), sag  # once stopped, no joint sags
+    assert coast[0] < 1.5 * damped, (coast, damped, qd_during[0])  # no push beyond the brake
