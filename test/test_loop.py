@@ -55,6 +55,8 @@ def test_lockstep_loop_tracks_a_circle_like_the_ros_free_simulator(processes, pr
     ).summary
     rms = float(np.sqrt(np.mean(late**2)))
     reference = ros_free["image_error_rms_px"]
-    print(f"RMS over t >= {DURATION / 2:g} s: ROS {rms:.3f} px, ROS-free {reference:.3f} px")
-    # rendering and detection add sub-pixel measurement error the ideal pinhole has not
-    assert abs(rms - reference) < 0.5
+    print(f"RMS over t >= {DURATION / 2:g} s: ROS {rms:.5f} px, ROS-free {reference:.5f} px")
+    # rendering and detection add a sub-pixel measurement error the ideal pinhole has not;
+    # measured ROS-free 0.14233 px, ROS 0.14229 px in 6 of 8 runs, 0.14249 and 0.14338 px in
+    # the others (|difference| at most 0.00105 px)
+    assert rms == pytest.approx(reference, abs=2e-3)
