@@ -30,10 +30,26 @@ _domains = itertools.count(start=101 + os.getpid() % 50)
 ROS_FIXTURES = frozenset({"ros_env", "processes", "probe_factory", "context"})
 
 
+# long runs, marked `slow` here besides the modules that mark themselves: the closed-loop
+# files, the colcon build and the videos whole, and the longest single tests of other files
+SLOW_FILES = frozenset(
+    {"test_closed_loop.py", "test_core_arms.py", "test_simulate.py", "test_coulomb.py",
+     "test_video.py", "test_colcon_layout.py"}
+)  # fmt: skip
+SLOW_TESTS = frozenset(
+    {"test_observer_error_decays_at_the_rate_K4",
+     "test_physical_projection_keeps_the_lyapunov_function_non_increasing",
+     "test_two_runs_with_the_same_seed_are_identical",
+     "test_executables_where_ros2_run_finds_them"}
+)  # fmt: skip
+
+
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     for item in items:
         if ROS_FIXTURES & set(getattr(item, "fixturenames", ())):
             item.add_marker(pytest.mark.ros)
+        if item.path.name in SLOW_FILES or getattr(item, "originalname", "") in SLOW_TESTS:
+            item.add_marker(pytest.mark.slow)
 
 
 @pytest.fixture
