@@ -32,16 +32,16 @@ ROS_FIXTURES = frozenset({"ros_env", "processes", "probe_factory", "context"})
 
 
 # long runs, marked `slow` here besides the modules that mark themselves: the closed-loop
-# files, the colcon build and the videos whole, and the longest single tests of other files
+# files (the brake's included), the colcon build and the videos whole, and the longest single
+# tests of other files
 SLOW_FILES = frozenset(
     {"test_closed_loop.py", "test_core_arms.py", "test_simulate.py", "test_coulomb.py",
-     "test_video.py", "test_colcon_layout.py"}
+     "test_video.py", "test_colcon_layout.py", "test_brake.py"}
 )  # fmt: skip
 SLOW_TESTS = frozenset(
     {"test_observer_error_decays_at_the_rate_K4",
      "test_physical_projection_keeps_the_lyapunov_function_non_increasing",
-     "test_two_runs_with_the_same_seed_are_identical",
-     "test_executables_where_ros2_run_finds_them"}
+     "test_two_runs_with_the_same_seed_are_identical"}
 )  # fmt: skip
 
 
