@@ -13,7 +13,7 @@ from vtrack_ros.core.camera import Camera, intrinsic_matrix
 from vtrack_ros.core.estimators import RATE_ESTIMATORS
 from vtrack_ros.core.gains import CONTROLLER_TYPES, GainError, Gains
 from vtrack_ros.core.robot import ModelError, RobotModel
-from vtrack_ros.nodes.params import EXECUTOR, Param, ParameterError
+from vtrack_ros.nodes.params import EXECUTOR, THREAD_PRIORITY, Param, ParameterError
 from vtrack_ros.paths import config_path
 
 G = Gains()  # defaults of the gains
@@ -144,6 +144,7 @@ PARAMS = (
     Param("diagnostics_period", 1.0, "period of /diagnostics [s]", min=0.01, max=3600.0,
           **STRUCTURE),
     EXECUTOR,
+    THREAD_PRIORITY,
 )  # fmt: skip
 
 

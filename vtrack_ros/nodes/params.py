@@ -166,6 +166,20 @@ EXECUTOR = Param(
 )
 
 
+# the control loop's nodes' (controller, vision): read by nodes.runtime.run after the node is
+# built, as ros2_control's controller_manager reads its own
+THREAD_PRIORITY = Param(
+    "thread_priority",
+    0,
+    "SCHED_FIFO priority of the node's thread, as ros2_control's thread_priority (1-99; needs "
+    "CAP_SYS_NICE or an rtprio limit, else the node says so once and runs normally); 0: the "
+    "normal scheduler",
+    min=0,
+    max=99,
+    read_only=True,
+)
+
+
 def _kind(default: Any) -> str:
     if isinstance(default, bool):
         return "a boolean"

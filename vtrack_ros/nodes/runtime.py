@@ -23,7 +23,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rclpy.signals import SignalHandlerOptions
 
-from vtrack_ros.nodes.params import EXECUTOR, ParameterError
+from vtrack_ros.nodes.params import EXECUTOR, THREAD_PRIORITY, ParameterError
 from vtrack_ros.paths import config_path
 
 RCLError = _rclpy.RCLError
@@ -106,6 +106,45 @@ def make_executor(node: Node) -> Executor:
     return SingleThreadedExecutor(context=node.context)
 
 
+# how to permit SCHED_FIFO where it is refused, as ros2_control's documentation tells it
+RT_HOW = (
+    "grant CAP_SYS_NICE (sudo setcap cap_sys_nice+ep {python}) or an rtprio limit (a line "
+    "'@realtime - rtprio 99' in /etc/security/limits.conf, your user in group realtime, then "
+    "log in again); or set thread_priority 0"
+)
+
+
+def fifo_priority(priority: int) -> str | None:
+    """SCHED_FIFO at ``priority`` (1-99) for the calling thread; 0 leaves the scheduler alone.
+
+    None when done (or nothing to do), else the one warning that says why not and how to
+    permit it. The thread that spins the node is the one that gets it (ros2_control raises its
+    update thread the same way); the middleware's threads, started before, stay as they are.
+    """
+    if priority <= 0:
+        return None
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except OSError as exc:
+        return (
+            f"thread_priority {priority}: SCHED_FIFO refused ({exc.strerror or exc}), running "
+            "at normal priority; to permit it, " + RT_HOW.format(python=sys.executable)
+        )
+    return None
+
+
+def apply_thread_priority(node: Node) -> None:
+    """The node's ``thread_priority`` (where it declares one) for the thread that spins it."""
+    if not node.has_parameter(THREAD_PRIORITY.name):
+        return
+    priority = node.get_parameter(THREAD_PRIORITY.name).value
+    problem = fifo_priority(priority)
+    if problem:
+        node.get_logger().warning(problem)
+    elif priority > 0:
+        node.get_logger().info(f"thread_priority {priority}: SCHED_FIFO")
+
+
 def run(make_node: Callable[[], Node], argv: list[str] | None = None) -> int:
     """Init rclpy with ``argv`` (``--ros-args`` included), build the node and spin it.
 
@@ -146,6 +185,7 @@ def run(make_node: Callable[[], Node], argv: list[str] | None = None) -> int:
     node: Node | None = None
     try:
         node = make_node()
+        apply_thread_priority(node)
         freeze_startup_objects()
         executor = make_executor(node)  # spun as rclpy.spin does, but never waiting unbounded
         executor.add_node(node)

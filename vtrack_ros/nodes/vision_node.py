@@ -32,7 +32,14 @@ from std_msgs.msg import Header
 
 from vtrack_ros import cdr, topics
 from vtrack_ros.cdr import RawImage, camera_info_size, parse_image
-from vtrack_ros.nodes.params import EXECUTOR, Param, ParameterError, declare, watch
+from vtrack_ros.nodes.params import (
+    EXECUTOR,
+    THREAD_PRIORITY,
+    Param,
+    ParameterError,
+    declare,
+    watch,
+)
 from vtrack_ros.nodes.runtime import (
     ERROR,
     OK,
@@ -105,6 +112,7 @@ PARAMS = (
         read_only=True,
     ),
     EXECUTOR,
+    THREAD_PRIORITY,
 )
 
 
