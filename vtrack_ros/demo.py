@@ -10,7 +10,12 @@ real time when the machine cannot keep up, and never jumps; every node still on 
 and the controller still steps on each joint state (``sync_inputs``; its ``sync_wait`` is
 wall time), or with ``--timer`` on its own timer at ``rate_hz`` (as with a hardware
 driver). The summary gives the achieved real-time factor and the sim time the bridge slipped
-behind the wall clock.
+behind the wall clock. ``--wallclock`` is the real arm's arrangement, as ``ros2 launch
+vtrack_ros tracking.launch.py sim:=false`` with the bridge started as the arm's driver: no sim
+time (every node on the wall clock, ``use_sim_time`` false), the bridge in ``time_mode``
+wallclock (wall-clock stamps, physics that falls behind drops its backlog, as time goes on for
+a real arm), the controller on its own timer. ``--thread-priority P`` runs the loop's nodes
+(controller, vision) at ``thread_priority`` P (SCHED_FIFO where permitted), in any mode.
 ``--robot NAME|FILE.yaml`` hands a robot description (:mod:`vtrack_ros.core.description`) to
 the bridge and the controller as their own parameters (:func:`robot_parameters`); without it
 the config files' arm runs (arm3dof).
@@ -127,6 +132,19 @@ def parser() -> argparse.ArgumentParser:
         metavar="F",
         help="with --realtime: pace sim time to F x the wall clock (0 < F <= 1; default 1), for a "
         "machine that cannot run the loop at 1x",
+    )
+    p.add_argument(
+        "--wallclock",
+        action="store_true",
+        help="the real arm's arrangement: every node on the wall clock, the bridge as the arm's "
+        "driver (time_mode wallclock), the controller on its own timer",
+    )
+    p.add_argument(
+        "--thread-priority",
+        type=int,
+        metavar="P",
+        help="SCHED_FIFO priority of the controller and vision (their thread_priority, 1-99, as "
+        "ros2_control's; default: the config's, 0: none)",
     )
     p.add_argument(
         "--timer",
@@ -257,12 +275,22 @@ def realtime_parameters(timer: bool) -> dict[str, dict[str, Any]]:
     }
 
 
+def paced(args: argparse.Namespace) -> bool:
+    """Whether the bridge follows the wall clock (``--realtime`` or ``--wallclock``)."""
+    return bool(args.realtime or args.wallclock)
+
+
+def time_mode(args: argparse.Namespace) -> str:
+    return "wallclock" if args.wallclock else "realtime" if args.realtime else "lockstep"
+
+
 def node_parameters(args: argparse.Namespace, bag: Path) -> dict[str, dict[str, Any]]:
     """What the options set, per node (``OUT/params.yaml``); unset options leave the config's."""
-    lockstep = not args.realtime
+    sim_time = not args.wallclock  # the bridge's /clock, also in realtime (paced at <= 1x)
+    timer = bool(args.timer or args.wallclock)
     bridge: dict[str, Any] = {
-        "use_sim_time": True,  # the bridge's /clock, also in realtime (paced at <= 1x)
-        "time_mode": "lockstep" if lockstep else "realtime",
+        "use_sim_time": sim_time,
+        "time_mode": time_mode(args),
         "duration": args.duration,
         # period 0 once the controller, vision and the recorder are matched (see sim_bridge)
         "startup_subscribers": {
@@ -280,10 +308,11 @@ def node_parameters(args: argparse.Namespace, bag: Path) -> dict[str, dict[str, 
         bridge["renderer"] = args.renderer
     if args.seed is not None:
         bridge.update({"trajectory.seed": args.seed, "image.seed": args.seed})
-    controller: dict[str, Any] = {"use_sim_time": True, "sync_inputs": not args.timer}
-    if args.realtime:
-        realtime = realtime_parameters(args.timer)
-        bridge.update(realtime["sim_bridge"])
+    controller: dict[str, Any] = {"use_sim_time": sim_time, "sync_inputs": not timer}
+    vision: dict[str, Any] = {"use_sim_time": sim_time}
+    if paced(args):
+        realtime = realtime_parameters(timer)
+        bridge.update({**realtime["sim_bridge"], "time_mode": time_mode(args)})
         controller.update(realtime["controller"])
         if args.real_time_factor is not None:
             bridge["real_time_factor"] = args.real_time_factor
@@ -295,8 +324,10 @@ def node_parameters(args: argparse.Namespace, bag: Path) -> dict[str, dict[str, 
         robot = robot_parameters(load_description(args.robot))
         bridge.update(robot["sim_bridge"])
         controller.update(robot["controller"])
+    if args.thread_priority is not None:
+        controller["thread_priority"] = vision["thread_priority"] = args.thread_priority
     recorder: dict[str, Any] = {
-        "use_sim_time": True,
+        "use_sim_time": sim_time,
         "output": str(bag),
         "poll_period": 0.1,
         "diagnostics_period": 0.25,  # its matched-publisher counts tell when to start the bridge
@@ -305,7 +336,7 @@ def node_parameters(args: argparse.Namespace, bag: Path) -> dict[str, dict[str, 
         recorder["topics"] = [*recorder_node.RECORDED, topics.IMAGE]
     return {
         "sim_bridge": bridge,
-        "vision": {"use_sim_time": True},
+        "vision": vision,
         "controller": controller,
         "recorder": recorder,
     }
@@ -401,7 +432,7 @@ class Session:
         self.task = self.progress.add_task("starting", total=args.duration, rtf="–", dy="–")
 
     def start(self, name: str, files: list[Path]) -> None:
-        nice = realtime_nice(name, self._loop_nice()) if self.args.realtime else 0
+        nice = realtime_nice(name, self._loop_nice()) if paced(self.args) else 0
         self.nodes[name] = NodeProcess.start(name, files, self.env, self.logdir, nice)
         missing = priority_missing(self.nodes[name].proc.pid, nice) if nice < 0 else None
         if missing:
@@ -443,9 +474,11 @@ class Session:
                 continue
             shown = time.monotonic()
             rtf = monitor.real_time_factor()
+            # wall-clock stamps (--wallclock): the time since the first sample
+            start = monitor.first[1] if self.args.wallclock and monitor.first else 0.0
             self.progress.update(
                 self.task,
-                completed=min(monitor.sim_time, self.args.duration),
+                completed=min(monitor.sim_time - start, self.args.duration),
                 rtf="–" if math.isnan(rtf) else f"{rtf:.2f}",
                 dy="–" if math.isnan(monitor.error_px) else f"{monitor.error_px:6.2f}",
             )
@@ -508,7 +541,7 @@ class Session:
         # lockstep the last period is at the duration; in realtime sim time also ran while
         # the bridge held the arm at the start, so the last error seen is all there is)
         last = monitor.last[1] if monitor.last else 0.0
-        end = result.end_s = last if self.args.realtime else self.args.duration
+        end = result.end_s = last if paced(self.args) else self.args.duration
         self.progress.update(self.task, description="finishing")
         return self.spin_until(
             lambda: monitor.error_stamp is not None and monitor.error_stamp >= end - 1e-9,
@@ -524,8 +557,12 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.duration <= 0:
             raise ValueError("--duration must be > 0")
-        if args.timer and not args.realtime:
+        if args.timer and not paced(args):
             raise ValueError("--timer needs --realtime (in lockstep, sim time waits for commands)")
+        if args.realtime and args.wallclock:
+            raise ValueError("--realtime and --wallclock: choose one (sim time or the wall clock)")
+        if args.thread_priority is not None and not 0 <= args.thread_priority <= 99:
+            raise ValueError("--thread-priority must be in [0, 99]")
         if args.real_time_factor is not None and not (
             args.realtime and 0 < args.real_time_factor <= 1
         ):

@@ -95,7 +95,7 @@ def write_results(
     if trajectory == "csv":
         trajectory = Path(configured(files["sim_bridge"], "sim_bridge", "trajectory.csv")).name
     complete = None
-    if run.end_s is not None and not args.realtime:
+    if run.end_s is not None and not (args.realtime or args.wallclock):
         period = configured(files["sim_bridge"], "sim_bridge", "control_period")
         missing = missing_messages(rec, run.end_s, period)
         complete = not missing
@@ -115,8 +115,8 @@ def write_results(
         bridge_slipped_s=float(bridge[-1].values["slipped_s"]) if bridge else None,
         startup_wall_s=run.startup_s,
         run_wall_s=run.run_wall_s,
-        time_mode="realtime" if args.realtime else "lockstep",
-        controller_trigger="timer" if args.timer else "sync",
+        time_mode="wallclock" if args.wallclock else "realtime" if args.realtime else "lockstep",
+        controller_trigger="timer" if args.timer or args.wallclock else "sync",
         controller=configured(files["controller"], "controller", "controller_type"),
         trajectory=trajectory,
         param_scale=configured(files["controller"], "controller", "phi0_scale") or 1.0,

@@ -55,13 +55,21 @@ def with_causes(spans: list[dict[str, Any]], events: list[tuple[float, str]]) ->
             span["cause"] = reasons[0]
 
 
+def run_end(rec: Recording) -> float:
+    """The end of the tracked run [s]: the arm's last joint state where the bag has them (on
+    the wall clock the controller's hold commands go on after the driver or bridge stopped),
+    else the recording's end."""
+    joints = rec.get("joint_position")
+    return float(joints.t[-1]) if joints is not None and len(joints.t) else rec.end()
+
+
 def summary(
     rec: Recording, settle: float | None = None, threshold_px: float = SETTLE_THRESHOLD_PX
 ) -> dict[str, Any]:
     """Summary of a recording, JSON-ready.
 
     ``settle`` None: half-way through the recording. Also diverged: image errors that stop
-    more than :data:`LOST_AT_END_S` before the recording ends (the target was lost).
+    more than :data:`LOST_AT_END_S` before the run ends (:func:`run_end`: the target was lost).
     """
     err, tau = rec.get("image_error"), rec.get("effort_command")
     t = err.t if err is not None else np.empty(0)
@@ -69,10 +77,11 @@ def summary(
     settle = rec.default_settle() if settle is None else settle
     out = summarize(t, dy, tau.v if tau is not None else None, settle, threshold_px)
     out["duration_s"] = rec.end()
-    gap = rec.end() - float(t[-1]) if len(t) else rec.end()
+    end = run_end(rec)
+    gap = max(0.0, end - float(t[-1])) if len(t) else end
     out["image_error_gap_at_end_s"] = gap
     out["diverged"] = bool(out["diverged"] or gap > LOST_AT_END_S)
-    out["lost"] = lost_spans(t, dy, rec.end())
+    out["lost"] = lost_spans(t, dy, end)
     with_causes(out["lost"], stop_events(rec))
     timing = rec.get("timing")
     if timing is not None and len(timing.t):
