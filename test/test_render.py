@@ -25,7 +25,9 @@ import render  # noqa: E402  (bench/ is not a package)
 # before its number
 _NUM = r"[−+-]?\d+(?:\.\d+)?(?:e[−-]?\d+)?"
 _UNIT = (
-    r"px/s²|px/s|px|ms|µs|μs|us|ns|min|s|kHz|MHz|Hz|fps|frames/s|rad/s|rad|deg|°|m/s²|m/s|km|cm"
+    r"pixels?|(?:milli|micro)?seconds?|minutes?|hours?|(?:centi|milli)?met(?:re|er)s?|degrees?"
+    r"|radians?|percent|newton metres?|times real time"
+    r"|px/s²|px/s|px|ms|µs|μs|us|ns|min|s|kHz|MHz|Hz|fps|frames/s|rad/s|rad|deg|°|m/s²|m/s|km|cm"
     r"|mm|N\s?m|N·m|Nm|N|m|kg|g|%|×|x|KiB|MiB|GiB|kB|MB|GB"
 )
 FIGURE = re.compile(
@@ -266,6 +268,9 @@ def test_a_block_without_data_is_an_error_naming_it(copy: Path):
         "settles in 0.3 s",
         "0.63–0.73× real time",
         "the camera 0.47\nm above",
+        "an error of 0.2 pixels",
+        "in 3 seconds",
+        "at 2.5 times real time",
     ],
 )
 def test_a_figure_typed_outside_a_block_is_caught(typed: str):
