@@ -96,7 +96,10 @@ def test_camera_info_size() -> None:
 # includes a few bytes of slack)
 
 stamps = st.tuples(st.integers(-(2**31), 2**31 - 1), st.integers(0, 2**32 - 1))
-names = st.text(st.characters(exclude_characters="\x00"), max_size=12)  # ROS strings: no NUL
+# ROS strings: UTF-8 without NUL (a lone surrogate has no UTF-8 form)
+names = st.text(
+    st.characters(exclude_characters="\x00", exclude_categories=("Cs",)), max_size=12
+)
 floats = st.floats(allow_nan=False)
 vectors = st.lists(floats, max_size=7)
 

@@ -83,3 +83,13 @@ def test_simulate_and_the_parameter_spec_load_without_ros() -> None:
     root = Path(__file__).resolve().parent.parent
     out = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True)
     assert out.stdout.strip() == "[]", out.stderr
+
+
+def test_the_configs_law_runs_unless_the_command_line_names_one(tmp_path) -> None:
+    config = write(tmp_path / "law.yaml", {"controller_type": "no_adaptation"})
+    for extra, law in (([], "no_adaptation"), (["--controller", "paper"], "paper")):
+        out = tmp_path / law
+        args = ["--config", str(config), "--duration", "0.2", "--out", str(out), *extra]
+        assert simulate.main(args) == 0
+        summary = yaml.safe_load((out / "summary.json").read_text())
+        assert summary["controller"] == law

@@ -385,7 +385,12 @@ def one_line(s: dict[str, Any], settle: float) -> str:
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="vtrack simulate", description=__doc__)
     p.add_argument("--robot", default="arm3dof", help="NAME (config/robots/) or FILE.yaml")
-    p.add_argument("--controller", choices=CONTROLLER_TYPES, default="paper")
+    p.add_argument(
+        "--controller",
+        choices=CONTROLLER_TYPES,
+        default=None,
+        help="the law (default: the config's controller_type, else paper)",
+    )
     p.add_argument(
         "--trajectory", default="circle", help="static|circle|figure8|random|steps|FILE.csv"
     )
@@ -454,7 +459,7 @@ def main(argv: list[str] | None = None) -> int:
             robot=args.robot,
             duration=args.duration,
             trajectory=spec,
-            controller_type=args.controller,
+            controller_type=args.controller or sim.get("controller_type", "paper"),
             param_scale=args.param_scale,
             depth_scale=args.depth_scale,
             payload_kg=args.payload,
