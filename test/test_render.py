@@ -25,7 +25,9 @@ import render  # noqa: E402  (bench/ is not a package)
 # before its number
 _NUM = r"[−+-]?\d+(?:\.\d+)?(?:e[−-]?\d+)?"
 _UNIT = (
-    r"px/s²|px/s|px|ms|µs|μs|us|ns|min|s|kHz|MHz|Hz|fps|frames/s|rad/s|rad|deg|°|m/s²|m/s|km|cm"
+    r"pixels?|(?:milli|micro)?seconds?|minutes?|hours?|(?:centi|milli)?met(?:re|er)s?|degrees?"
+    r"|radians?|percent|newton metres?|times real time"
+    r"|px/s²|px/s|px|ms|µs|μs|us|ns|min|s|kHz|MHz|Hz|fps|frames/s|rad/s|rad|deg|°|m/s²|m/s|km|cm"
     r"|mm|N\s?m|N·m|Nm|N|m|kg|g|%|×|x|KiB|MiB|GiB|kB|MB|GB"
 )
 FIGURE = re.compile(
@@ -266,6 +268,9 @@ def test_a_block_without_data_is_an_error_naming_it(copy: Path):
         "settles in 0.3 s",
         "0.63–0.73× real time",
         "the camera 0.47\nm above",
+        "an error of 0.2 pixels",
+        "in 3 seconds",
+        "at 2.5 times real time",
     ],
 )
 def test_a_figure_typed_outside_a_block_is_caught(typed: str):
@@ -296,3 +301,20 @@ def test_a_commit_that_does_not_exist_is_caught():
     cited = cited_commits(text + ", commit 1234567")
     assert cited == {head, "f4d878a", "1234567"}
     assert missing_commits(cited) == ["1234567", "f4d878a"]
+
+
+def test_a_bench_run_records_what_the_provenance_line_needs(tmp_path: Path):
+    import numpy as np
+    from results import Run
+
+    run = Run("probe", template="accuracy", command="python bench/probe.py --x 1")
+    path = run.write({"a": np.float64(1.5), "b": float("nan"), "c": np.arange(2)}, tmp_path)
+    record = json.loads(path.read_text())
+    assert record["data"] == {"a": 1.5, "b": None, "c": [0, 1]}  # NaN: not measured
+    assert record["name"] == "probe" and record["template"] == "accuracy"
+    head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True)
+    if head.returncode == 0:
+        assert record["commit"] == head.stdout.strip()
+    line = render.provenance(record)
+    assert "`docs/data/probe.json`" in line and "`python bench/probe.py --x 1`" in line
+    assert record["date"] in line and f"commit {record['commit'][:10]}" in line
