@@ -461,7 +461,7 @@ def main(argv: list[str] | None = None) -> int:
         )
         make_trajectory(spec)
         if args.target == "marker":
-            return marker_main(args, gains, spec)
+            return marker_main(args, gains, spec, sim.get("controller_type", "paper"))
         settings = replace(
             SimSettings(**sim),
             robot=args.robot,
@@ -508,18 +508,22 @@ def main(argv: list[str] | None = None) -> int:
     return 1 if s["diverged"] else 0
 
 
-def marker_main(args: argparse.Namespace, gains: Gains, spec: TrajectorySpec) -> int:
+def marker_main(
+    args: argparse.Namespace, gains: Gains, spec: TrajectorySpec, configured: str
+) -> int:
     """`vtrack simulate --target marker`: one run of :func:`run_marker` (the ideal
     measurement of the marker loop: the options of the plant, the timing and the image do
-    not apply to it), its summary printed and with ``--out`` written to summary.json."""
+    not apply to it), its summary printed and with ``--out`` written to summary.json.
+    ``configured``: the config's controller_type, the law when --controller names none."""
     from vtrack_ros.core.marker_loop import MarkerSettings, run_marker
 
     laws = {"paper": "paper", "kinematic_ibvs": "ibvs_constant"}
-    if args.controller not in laws:
-        raise ValueError(f"--target marker runs --controller {' or '.join(laws)}")
+    law = args.controller or configured
+    if law not in laws:
+        raise ValueError(f"--target marker runs --controller {' or '.join(laws)}, not {law}")
     settle = args.duration / 2 if args.settle is None else args.settle
     settings = MarkerSettings(
-        robot=args.robot, law=laws[args.controller], trajectory=spec,
+        robot=args.robot, law=laws[law], trajectory=spec,
         param_scale=args.param_scale, duration=args.duration, settle=settle,
     )  # fmt: skip
     s = run_marker(settings, gains).summary
