@@ -306,6 +306,7 @@ def test_lyapunov_function_of_n_points_never_increases(n_points, offset, end_rat
         assert np.linalg.norm(ctrl.x_hat - x, axis=1).max() < 1.1e-3
 
 
+@pytest.mark.slow  # three closed-loop runs of 6 s
 def test_closed_loop_holds_the_marker_and_beats_kinematic_ibvs():
     """UR5, 4 corners of a 4 cm marker on the approach motion (circle, ± 0.1 m along the line
     of sight, ± 15° roll), 6 s, errors from 3 s: the paper's law holds the corners, the
