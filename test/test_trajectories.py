@@ -133,3 +133,8 @@ def test_csv_with_and_without_orientation_columns(tmp_path):
 def test_unknown_kind_names_the_pose_kinds():
     with pytest.raises(ValueError, match="approach"):
         make_trajectory(TrajectorySpec(kind="spiral"))
+
+
+def test_approach_refuses_a_plane_of_parallel_axes():
+    with pytest.raises(ValueError, match="parallel"):
+        make_trajectory(TrajectorySpec(kind="approach", plane=((0, 1, 0), (0, 2, 0))))

@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from vtrack_ros.core.jacobians import skew
+
 KINDS = ("static", "circle", "figure8", "random", "steps")  # translations only
 POSE_KINDS = ("approach",)  # kinds that also move along the line of sight and turn
 
@@ -62,7 +64,11 @@ class Trajectory:
         self._center = np.asarray(s.center, dtype=float)
         self._e1, self._e2 = (np.asarray(a, dtype=float) for a in s.plane)
         self._w = 2.0 * math.pi * s.frequency
-        self._normal = np.cross(self._e1, self._e2)
+        normal = np.cross(self._e1, self._e2)
+        size = float(np.linalg.norm(normal))
+        if s.kind in POSE_KINDS and not size > 1e-9:
+            raise ValueError(f"trajectory {s.kind!r}: the plane's axes {s.plane} are parallel")
+        self._normal = normal / size if size > 0 else normal  # unit for the approach kind
 
     def position(self, t: float) -> np.ndarray:
         """Target position (3,) in the base frame at time ``t`` [s]."""
@@ -125,8 +131,7 @@ def rpy_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
 
 def axis_angle_matrix(axis: np.ndarray, angle: float) -> np.ndarray:
     """R (3, 3) of a turn by ``angle`` [rad] about the unit ``axis`` (3,) (Rodrigues)."""
-    k = np.asarray(axis, dtype=float)
-    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    K = skew(axis)
     return np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * (K @ K)
 
 
