@@ -46,22 +46,25 @@ class Brake:
         self.released_at: int | None = None  # step the next command acts from
         self.q_stop: np.ndarray | None = None  # (n,) q*, once the physics reached the stop
         self._gains: tuple[np.ndarray, np.ndarray] | None = None  # (Kp, Kd) (n,)
-        self.stops = 0  # stops begun
 
     @property
     def dt(self) -> float:
         return self.world.dt
 
+    @property
+    def stopped(self) -> bool:
+        """Commands stopped and none since: the stop is (or will be) in force."""
+        return self.engaged_at is not None and self.released_at is None
+
     def engage(self, step: int) -> None:
         """Commands stopped: the stop acts from physics step ``step`` (already engaged: kept)."""
-        if self.engaged_at is None or self.released_at is not None:
+        if not self.stopped:
             self.engaged_at, self.released_at = step, None
             self.q_stop = self._gains = None
-            self.stops += 1
 
     def release(self, step: int) -> None:
         """A command acts from physics step ``step``: the stop ends there."""
-        if self.engaged_at is not None and self.released_at is None:
+        if self.stopped:
             self.released_at = max(step, self.engaged_at)
 
     def holding(self, step: int) -> bool:

@@ -426,7 +426,7 @@ class SimBridge(Node):
 
     def _note_stop(self) -> None:
         """Log once when a stop begins (commands stopped) and once when it ends."""
-        stopped = self.brake.engaged_at is not None and self.brake.released_at is None
+        stopped = self.brake.stopped
         if stopped == self.stopped:
             return
         self.stopped = stopped
