@@ -157,11 +157,31 @@ def test_model_gains_give_the_bandwidths_with_H_from_crba(name):
     assert np.all(np.linalg.eigvalsh(ctrl.K2) > 0)
 
 
-def test_inertia_floor_raises_only_tiny_joints_and_explicit_gains_keep_their_meaning():
+def test_inertia_floor_raises_light_modes_only_as_far_as_the_sampled_loop_holds():
+    """A mode lighter than inertia_floor is raised toward it by at most the factor that keeps
+    h·λ(H⁻¹K1) ≤ 0.5 (the floor's own 1e-3 kg m² would give a 1e-6 kg m² joint a per-period
+    gain of 100); heavier modes keep K1 = bandwidth·H."""
     H = np.diag([2.0, 0.5, 1e-6])
     D = np.array([[1000.0, 200.0, 5.0], [0.0, 900.0, 3.0]])
-    K1, _ = model_gains(H, D, 10.0, 5.0, inertia_floor=1e-3)
-    np.testing.assert_allclose(np.diag(K1), [20.0, 5.0, 1e-2])
+    K1, _ = model_gains(H, D, 10.0, 5.0, inertia_floor=1e-3, period=0.01)
+    np.testing.assert_allclose(np.diag(K1), [20.0, 5.0, 5e-5])  # 10 · (2, 0.5, 5 · 1e-6)
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        A = rng.normal(size=(5, 5))
+        Q = np.linalg.qr(A)[0]
+        m = 10.0 ** rng.uniform(-6, 0, 5)
+        H = (Q * m) @ Q.T
+        D = rng.normal(0.0, 500.0, (2, 5))
+        for bw, h in ((30.0, 0.01), (30.0, 0.002), (80.0, 0.01)):
+            K1, K2 = model_gains(H, D, bw, 5.0, inertia_floor=1e-3, period=h)
+            g = h * np.linalg.eigvals(np.linalg.solve(H, K1)).real
+            assert g.max() <= max(h * bw, 0.5) * (1 + 1e-9)
+            assert g.min() >= h * bw * (1 - 1e-9)  # never below the bandwidth's own gain
+            g_img = h * np.linalg.eigvals(np.linalg.solve(H, K1 + D.T @ K2 @ D)).real
+            assert g_img.max() <= max(h * bw, 0.5) * (1 + 5.0 / bw) * (1 + 1e-6)
+
+
+def test_explicit_gains_keep_their_meaning():
     robot, camera, q0, _ = ARMS["ur5"].build()
     ctrl = TrackingController(robot, camera, Gains(K1=0.5, K2=(5e-8, 6e-8)))
     ctrl.set_posture(q0)

@@ -228,7 +228,7 @@ def lyapunov_run(
     def qdd(q, qd, tau):
         return pin.aba(model, data, q, qd, tau - robot.friction * qd)
 
-    out = {"V": [], "V_dot": [], "step_error": [], "least": []}
+    out = {"V": [], "V_dot": [], "step_error": [], "least": [], "longer": [], "reversed": []}
     for _ in range(round(duration / DT)):
         y = scene.project(q, TARGET)
         _, yd, ydd = rates(lambda s, q=q, qd=qd: scene.project(q + s * qd, TARGET), 0.0)
@@ -246,6 +246,8 @@ def lyapunov_run(
         if adaptation > 0 and not projection:
             step = ctrl.phi_hat - phi_hat
             out["step_error"].append(np.abs(step - change).max() / np.abs(change).max())
+            out["longer"].append((np.abs(step) - np.abs(change)).max() / np.abs(change).max())
+            out["reversed"].append(np.count_nonzero(step * change < 0))
         elif adaptation < 0:
             ctrl.phi_hat = phi_hat - change  # the wrong sign
         h = 1e-3
@@ -275,7 +277,9 @@ def test_adaptation_makes_the_papers_lyapunov_function_decrease(
 ) -> None:
     """(33) with (23) and (30): V = ½(s_qᵀHs_q + ξᵀξ + Δφᵀ K5 Δφ) (41) never increases, it
     drops by the integral of s_qᵀK1s_q + ẑ²s_yᵀK2s_y + ξᵀK4ξ (46, K3 = 0), and each period
-    the controller moves φ̂ by −dt K5⁻¹ Fᵀ s_q with F written out here."""
+    the controller moves φ̂ by −dt K5⁻¹ Fᵀ s_q with F written out here, or, where the sampled
+    loop's bound shortens it (the first periods, φ̂(0) = 0.5 φ), by a part of it parameter by
+    parameter, never longer nor reversed."""
     run = lyapunov_run(+1.0, 2.0, offset=offset)
     V = run["V"]
     assert np.diff(V).max() <= 0.0  # decreasing at every period
@@ -283,7 +287,9 @@ def test_adaptation_makes_the_papers_lyapunov_function_decrease(
     drop = V[0] - V[-1]
     dissipated = -np.trapezoid(run["V_dot"], dx=DT)
     assert drop == pytest.approx(dissipated, rel=dissipation_rel)
-    assert run["step_error"].max() < 3e-11  # measured 1.0e-11, 9.2e-12 (relative)
+    exact = run["step_error"] < 3e-11  # measured 1.0e-11, 9.2e-12 (relative)
+    assert np.mean(exact) > 0.9 and np.all(exact[10:])  # measured: all but the first 2 (3)
+    assert run["longer"].max() < 3e-11 and run["reversed"].max() == 0  # rounding: 3.5e-12
 
 
 def test_physical_projection_keeps_the_lyapunov_function_non_increasing() -> None:

@@ -26,7 +26,14 @@ import numpy as np
 
 from vtrack_ros.core import jacobians as jac
 from vtrack_ros.core.camera import Camera
-from vtrack_ros.core.gains import ControllerOptions, Gains, model_gains
+from vtrack_ros.core.gains import (
+    ADAPT_LOOP_GAIN,
+    ADAPT_STEP,
+    ControllerOptions,
+    Gains,
+    effective_inertia,
+    model_gains,
+)
 from vtrack_ros.core.physical import PhysicalSet
 from vtrack_ros.core.redundancy import JointLimits, limit_velocity, posture_velocity
 from vtrack_ros.core.robot import RobotModel
@@ -48,6 +55,7 @@ _DIRECTIONAL_STEP = 1e-6  # s: step of the directional derivative for q̈̄_r
 # whole 0.31 s, against 0.378 N m while tracking before; test_core_arms).
 MAX_SUBSTEP = 0.01  # s
 MAX_ELAPSED = 0.02  # s: two periods at 100 Hz
+DEFAULT_PERIOD = 0.01  # s: the control period gains are derived for before a step gives one
 
 
 @dataclass(frozen=True)
@@ -141,6 +149,8 @@ class TrackingController:
 
     def set_gains(self, gains: Gains) -> None:
         """Replace the gains (validated; raises GainError)."""
+        if not hasattr(self, "period"):
+            self.period = DEFAULT_PERIOD  # [s] the gains are derived for (set_posture)
         self.gains = gains.validated(self.n)
         g = self.gains
         self.scales = parameter_scales(self.robot.phi_names, self.phi0, g.coulomb_scale)
@@ -159,30 +169,38 @@ class TrackingController:
             self._resolve_gains()
         self.Gamma = np.zeros_like(self.scales)  # K5⁻¹ (n_phi,), once the posture is known
 
-    def set_posture(self, q_posture: np.ndarray) -> None:
-        """Set q_posture (n,) and derive the model gains there."""
+    def set_posture(self, q_posture: np.ndarray, period: float | None = None) -> None:
+        """Set q_posture (n,) and derive the model gains there, for the control period
+        ``period`` [s] (None: the one set before, at first DEFAULT_PERIOD; :meth:`step` sets
+        its first dt)."""
         q_posture = np.asarray(q_posture, dtype=float)
         if q_posture.shape != (self.n,) or not np.all(np.isfinite(q_posture)):
             raise ValueError(f"q_posture: expected {self.n} finite values, got {q_posture}")
+        if period is not None:
+            if not 0 < period < math.inf:
+                raise ValueError(f"control period: expected a time > 0 s, got {period}")
+            self.period = float(period)
         self.q_posture = q_posture.copy()
         self._resolve_gains()
 
     def _resolve_gains(self) -> None:
         """K1 (n, n) and K2 (2, 2): explicit ones as diagonals, empty ones from the model at
-        q_posture (a point on the ray through y_d at the nominal depth)."""
+        q_posture (a point on the ray through y_d at the nominal depth) for the control period
+        ``self.period``; K5⁻¹ (n_phi,) and the sampled damping K_s = K1 + D̂ᵀK2D̂ there, whose
+        Cholesky factor bounds each adaptation step (:meth:`_adapt`)."""
         g = self.gains
-        K1, K2 = None, None
-        if g.from_model("K1") or g.from_model("K2"):
-            T_e, J = self.robot.kinematics(self.q_posture)
-            x = initial_x_hat(self.camera, T_e, self.y_d, g.nominal_depth)
-            D = jac.D_matrix(self.camera, T_e, J, self.y_d, x)
-            H = self.robot.mass_matrix(self.q_posture)
-            K1, K2 = model_gains(H, D, g.bandwidth, g.image_bandwidth, g.inertia_floor)
+        T_e, J = self.robot.kinematics(self.q_posture)
+        x = initial_x_hat(self.camera, T_e, self.y_d, g.nominal_depth)
+        D = jac.D_matrix(self.camera, T_e, J, self.y_d, x)
+        H = self.robot.mass_matrix(self.q_posture)
+        H_eff = effective_inertia(H, g.inertia_floor, g.bandwidth, self.period)
+        K1, K2 = model_gains(H, D, g.bandwidth, g.image_bandwidth, g.inertia_floor, self.period)
         self.K1 = K1 if g.from_model("K1") else np.diag(g.vec("K1", self.n))
         self.K2 = K2 if g.from_model("K2") else np.diag(g.vec("K2", 2))
-        H = self.robot.mass_matrix(self.q_posture)
-        self.inertia_scale = float(np.mean(np.maximum(np.diag(H), g.inertia_floor)))
+        self.inertia_scale = float(np.mean(np.diag(H_eff)))
         self.Gamma = g.adapt_gain * self.scales**2 / self.inertia_scale * self.adapts
+        K_s = self.K1 + D.T @ self.K2 @ D
+        self._K_s_root_inv = np.linalg.inv(np.linalg.cholesky(0.5 * (K_s + K_s.T)))
 
     def gain_summary(self) -> str:
         """One line with the per-joint gains in use: diag K1 and the image term's joint gain
@@ -343,7 +361,7 @@ class TrackingController:
         self._integrate()
         q, qd, y, yd = (np.asarray(a, dtype=float) for a in (q, qd, y, yd))
         if self.q_posture is None:
-            self.set_posture(q)
+            self.set_posture(q, min(dt, MAX_ELAPSED))
         if self.x_hat is None:
             T_e, _ = self.robot.kinematics(q)
             self.x_hat = initial_x_hat(self.camera, T_e, y, self.gains.nominal_depth)
@@ -491,13 +509,26 @@ class TrackingController:
         return self.last_tau
 
     def _adapt(self, F: np.ndarray, s_q: np.ndarray, dt: float) -> None:
-        """φ̂̇ = −K5⁻¹ Fᵀ s_q (33), projected onto |φ̂ − φ̂(0)| ≤ bound · scale and onto
-        armature, viscous and Coulomb friction ≥ 0, then (with ``physical_projection``) onto
-        the physical set C. Each is an exact projection in the metric of the diagonal K5 onto a
-        convex set that holds the true φ (C: :mod:`~vtrack_ros.core.physical`), so none moves
-        φ̂ farther from it in that metric, and V (41) does not grow by them: the paper's
-        Lyapunov argument holds (test_equations)."""
-        phi = self.phi_hat - dt * self.Gamma * (F.T @ s_q)
+        """φ̂̇ = −K5⁻¹ Fᵀ s_q (33) over dt, bounded for the sampled loop, projected onto
+        |φ̂ − φ̂(0)| ≤ bound · scale and onto armature, viscous and Coulomb friction ≥ 0, then
+        (with ``physical_projection``) onto the physical set C.
+
+        The bounds depart from (33): a step changes the torque of the next period by
+        −dt F K5⁻¹ Fᵀ s_q, which the sampled loop s⁺ = s − h H⁻¹(K_s s − F φ̃) holds only
+        while dt·λmax(K_s⁻¹ F K5⁻¹ Fᵀ) < 1 (:mod:`~vtrack_ros.core.stability`); the step is
+        scaled down to ADAPT_LOOP_GAIN of that by its upper bound, the trace, and then each
+        parameter's step clipped to ADAPT_STEP of its scale. Both only shorten the step
+        along −K5⁻¹ Fᵀ s_q (parameter by parameter, sign kept). Each projection is exact in
+        the metric of the diagonal K5 onto a convex set that holds the true φ
+        (C: :mod:`~vtrack_ros.core.physical`), so none moves φ̂ farther from it in that
+        metric, and V (41) does not grow by them (test_equations)."""
+        step = dt * self.Gamma * (F.T @ s_q)
+        W = self._K_s_root_inv @ F  # (n, n_phi): tr(K_s⁻¹ F Γ Fᵀ) = Σ W² Γ
+        loop = dt * float(np.sum(W * W @ self.Gamma))
+        if loop > ADAPT_LOOP_GAIN:
+            step = step * (ADAPT_LOOP_GAIN / loop)
+        reach = ADAPT_STEP * self.scales
+        phi = self.phi_hat - np.maximum(np.minimum(step, reach), -reach)
         lower, upper, floor = self.phi_bounds  # np.clip's result, cheaper; then the floor
         phi = np.maximum(np.minimum(np.maximum(phi, lower), upper), floor)
         if self.gains.physical_projection:

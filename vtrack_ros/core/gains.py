@@ -62,7 +62,7 @@ class Gains:
     K2: float | tuple[float, ...] = ()
     bandwidth: float = 30.0  # rad/s: K1 = bandwidth · H̃(q0) when K1 is empty
     image_bandwidth: float = 5.0  # rad/s: K2 = image_bandwidth · Λ(q0) when K2 is empty
-    inertia_floor: float = 1e-3  # kg m²: least diagonal of H̃ (joints with tiny inertia)
+    inertia_floor: float = 1e-3  # kg m²: light modes of H raised toward this (effective_inertia)
     null_gain: float = 2.0  # 1/s: posture term in the null space of D̂; 0 = none
     limit_gain: float = 5.0  # 1/s: speed toward a joint limit ≤ limit_gain · distance
     limit_margin: float = 0.02  # rad: the limits are approached no closer than this
@@ -119,31 +119,63 @@ class Gains:
         return replace(self, **fixed)
 
 
+# Per-period budgets of the sampled loops (module docstring of vtrack_ros.core.stability):
+# a loop gain g = h·k/m_eff is stable below 2 and does not reverse every period below 1; the
+# part the inertia floor may add to K1 is kept at half of that, the adaptation's at half of its
+# limit h·λmax(K⁻¹ F K5⁻¹ Fᵀ) < 1, and no parameter moves by more than ADAPT_STEP of its scale.
+FLOOR_LOOP_GAIN = 0.5  # h · λmax(H⁻¹ K1) the inertia floor may raise K1 to
+ADAPT_LOOP_GAIN = 0.5  # h · tr(K⁻¹ F K5⁻¹ Fᵀ) per adaptation step, at most
+ADAPT_STEP = 0.1  # |Δφ̂_i| ≤ ADAPT_STEP · scale_i per period
+
+
+def effective_inertia(
+    H: np.ndarray, inertia_floor: float, bandwidth: float, period: float
+) -> np.ndarray:
+    """H̃ (n, n): H with its light modes raised toward ``inertia_floor``, as far as the
+    sampled loop allows.
+
+    H = V diag(m) Vᵀ (n, n; URDF inertias plus armature). A mode lighter than the floor gets
+    m̃ = min(floor, c·m), c = max(1, FLOOR_LOOP_GAIN / (h·bandwidth)), so the per-period gain
+    h·bandwidth·m̃/m of K1 = bandwidth·H̃ in that mode stays ≤ max(h·bandwidth,
+    FLOOR_LOOP_GAIN): a 4e-5 kg m² wrist is controlled as what it is, not as 1e-3 kg m²
+    (h·30·25 = 7.5 per period, a sign reversal every period). H̃ = H exactly when no mode is
+    below the floor.
+    """
+    H = 0.5 * (H + H.T)
+    m, V = np.linalg.eigh(H)
+    if np.all(m >= inertia_floor):
+        return H
+    c = max(1.0, FLOOR_LOOP_GAIN / (period * bandwidth))
+    m_floor = np.maximum(m, np.minimum(inertia_floor, c * np.maximum(m, 0.0)))
+    return H + (V * (m_floor - m)) @ V.T
+
+
 def model_gains(
     H: np.ndarray,
     D: np.ndarray,
     bandwidth: float,
     image_bandwidth: float,
     inertia_floor: float,
+    period: float,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(K1 (n, n), K2 (2, 2)) for the closed-loop rates ``bandwidth``, ``image_bandwidth``.
+    """(K1 (n, n), K2 (2, 2)) for the closed-loop rates ``bandwidth``, ``image_bandwidth`` at
+    the control period ``period`` [s].
 
     H (n, n) is the joint-space inertia at the start pose (URDF inertias plus armature) and
     D (2, n) the image Jacobian D̂ there, for a point on the optical axis at the nominal
-    depth. H̃ = H with its diagonal raised to at least ``inertia_floor`` (a joint whose
-    URDF inertia is ~0 still gets a gain). Then
+    depth; H̃ = :func:`effective_inertia`. Then
     - K1 = bandwidth · H̃: the s_q loop H ṡ_q = −K1 s_q decays at ``bandwidth`` in every
-      joint direction;
+      joint direction, a per-period gain h·bandwidth in every mode of H;
     - K2 = image_bandwidth · Λ, Λ = (D H̃⁻¹ Dᵀ)⁻¹ the inertia seen in the image directions:
       the image term −Dᵀ K2 ẑ s_y = −Dᵀ K2 D s_q (Property 2) makes D s_q = ẑ s_y decay at
-      ``image_bandwidth`` more. Λ ∝ 1/|D|², so K2 scales as 1/(focal length² · lever²),
+      ``image_bandwidth`` more (H̃⁻¹DᵀΛD is a projection: h·image_bandwidth more per period
+      in the image directions). Λ ∝ 1/|D|², so K2 scales as 1/(focal length² · lever²),
       which is what makes one number fit any camera in pixel units and any arm.
     Both are symmetric positive (semi-)definite, as the paper's Lyapunov argument needs.
     """
-    H = 0.5 * (H + H.T)
-    H_floor = H + np.diag(np.maximum(inertia_floor - np.diag(H), 0.0))
-    K1 = bandwidth * H_floor
-    Lam = np.linalg.inv(D @ np.linalg.solve(H_floor, D.T))
+    H_eff = effective_inertia(H, inertia_floor, bandwidth, period)
+    K1 = bandwidth * H_eff
+    Lam = np.linalg.inv(D @ np.linalg.solve(H_eff, D.T))
     K2 = image_bandwidth * 0.5 * (Lam + Lam.T)
     return K1, K2
 
