@@ -189,9 +189,7 @@ class TrackingController:
         ``self.period``; K5⁻¹ (n_phi,) and the sampled damping K_s = K1 + D̂ᵀK2D̂ there, whose
         Cholesky factor bounds each adaptation step (:meth:`_adapt`)."""
         g = self.gains
-        T_e, J = self.robot.kinematics(self.q_posture)
-        x = initial_x_hat(self.camera, T_e, self.y_d, g.nominal_depth)
-        D = jac.D_matrix(self.camera, T_e, J, self.y_d, x)
+        D = self.posture_image_jacobian()
         H = self.robot.mass_matrix(self.q_posture)
         H_eff = effective_inertia(H, g.inertia_floor, g.bandwidth, self.period)
         K1, K2 = model_gains(H, D, g.bandwidth, g.image_bandwidth, g.inertia_floor, self.period)
@@ -202,14 +200,19 @@ class TrackingController:
         K_s = self.K1 + D.T @ self.K2 @ D
         self._K_s_root_inv = np.linalg.inv(np.linalg.cholesky(0.5 * (K_s + K_s.T)))
 
+    def posture_image_jacobian(self) -> np.ndarray:
+        """D̂ (2, n) at q_posture for the point on the ray through y_d at the nominal depth:
+        the image Jacobian the model gains are derived with."""
+        T_e, J = self.robot.kinematics(self.q_posture)
+        x = initial_x_hat(self.camera, T_e, self.y_d, self.gains.nominal_depth)
+        return jac.D_matrix(self.camera, T_e, J, self.y_d, x)
+
     def gain_summary(self) -> str:
         """One line with the per-joint gains in use: diag K1 and the image term's joint gain
         diag(D̂ᵀ K2 D̂) at q_posture [N m s/rad] (for the node's start-up log)."""
         if self.q_posture is None:
             return "gains not resolved yet (no posture)"
-        T_e, J = self.robot.kinematics(self.q_posture)
-        x = initial_x_hat(self.camera, T_e, self.y_d, self.gains.nominal_depth)
-        D = jac.D_matrix(self.camera, T_e, J, self.y_d, x)
+        D = self.posture_image_jacobian()
         names = self.robot.joint_names
         k1 = ", ".join(f"{j} {v:.4g}" for j, v in zip(names, np.diag(self.K1), strict=True))
         k2 = ", ".join(
