@@ -30,7 +30,7 @@ def test_quick_start_has_two_commands_and_ci_runs_the_second():
 
 
 def test_every_vtrack_command_named_exists():
-    named = set(re.findall(r"`vtrack (\w+)", README))
+    named = set(re.findall(r"`vtrack ([\w-]+)", README))
     assert named <= set(COMMANDS) | {"node"}, named - set(COMMANDS)
 
 

@@ -13,6 +13,7 @@ import sys
 # subcommand -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "simulate": ("vtrack_ros.simulate", "ROS-free closed-loop simulation of the arm"),
+    "check-robot": ("vtrack_ros.check_robot", "what the tools make of a robot description"),
     "demo": ("vtrack_ros.demo", "bridge + vision + controller + recorder over ROS 2"),
     "plot": ("vtrack_ros.analysis.plot", "figure in the manner of the paper's Fig. 3 from a bag"),
     "report": ("vtrack_ros.analysis.report", "metrics of a recorded bag"),
@@ -30,8 +31,8 @@ NODES: dict[str, str] = {
 
 def _usage() -> str:
     lines = ["usage: vtrack COMMAND [ARGS...]", "", "commands:"]
-    lines += [f"  {name:<10} {text}" for name, (_, text) in COMMANDS.items()]
-    lines.append(f"  {'node':<10} start a node: vtrack node {{{','.join(NODES)}}} [--ros-args ...]")
+    lines += [f"  {name:<12} {text}" for name, (_, text) in COMMANDS.items()]
+    lines.append(f"  {'node':<12} start a node: vtrack node {{{','.join(NODES)}}} [--ros-args ...]")
     return "\n".join(lines)
 
 

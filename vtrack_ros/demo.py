@@ -58,6 +58,7 @@ from rclpy.signals import SignalHandlerOptions
 from rich.progress import BarColumn, Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
 
 from vtrack_ros import topics
+from vtrack_ros.check_robot import start_warnings
 from vtrack_ros.core.description import RobotDescription, load_description
 from vtrack_ros.core.gains import CONTROLLER_TYPES
 from vtrack_ros.core.trajectories import KINDS
@@ -539,6 +540,8 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, OSError, yaml.YAMLError) as exc:  # DescriptionError is a ValueError
         print(f"vtrack demo: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    for line in start_warnings(args.robot) if args.robot else ():
+        print(f"vtrack demo: {line}", file=sys.stderr)
     out.mkdir(parents=True, exist_ok=True)
     (out / "params.yaml").write_text(
         "# set by vtrack demo's options; given last to every node\n"

@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
@@ -27,6 +28,7 @@ import numpy as np
 import yaml
 
 from vtrack_ros.analysis.metrics import summarize
+from vtrack_ros.check_robot import start_warnings
 from vtrack_ros.core.camera import Camera
 from vtrack_ros.core.controller import TrackingController, initial_x_hat
 from vtrack_ros.core.description import load_description
@@ -443,6 +445,8 @@ def main(argv: list[str] | None = None) -> int:
             seed=args.seed,
             settle=args.duration / 2 if args.settle is None else args.settle,
         )
+        for line in start_warnings(settings.robot, args.config):
+            print(f"vtrack simulate: {line}", file=sys.stderr)
         result = run(settings, gains)
     except (ValueError, OSError) as exc:
         print(f"vtrack simulate: error: {exc}")
