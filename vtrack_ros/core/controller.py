@@ -31,12 +31,13 @@ from vtrack_ros.core.gains import (
     ADAPT_STEP,
     ControllerOptions,
     Gains,
+    coulomb_limit,
     effective_inertia,
     model_gains,
 )
 from vtrack_ros.core.physical import PhysicalSet
 from vtrack_ros.core.redundancy import JointLimits, limit_velocity, posture_velocity
-from vtrack_ros.core.robot import RobotModel
+from vtrack_ros.core.robot import COULOMB_EPS, RobotModel
 
 # smallest scale per kind of parameter, so zero entries of φ̂(0) still adapt (kg, kg m, kg m²,
 # kg m², N m s/rad); the Coulomb parameters' is the gain coulomb_scale (N m). Measured for it
@@ -160,7 +161,8 @@ class TrackingController:
         r = g.phi_bound * self.scales if g.phi_bound > 0 else np.full_like(self.scales, np.inf)
         floor = np.zeros_like(self.scales)
         floor[: 10 * self.n] = -np.inf
-        self.phi_bounds = (self.phi0 - r, self.phi0 + r, floor)
+        self._phi_box = (self.phi0 - r, self.phi0 + r, floor)
+        self.phi_bounds = self._phi_box  # and φ̂_c ≤ coulomb_limit once the posture is known
         self.lam = g.vec("lam", 2)
         self.K3, self.K4 = g.vec("K3", self.n), g.vec("K4", 2)
         self.K1: np.ndarray | None = None  # (n, n) once the posture is known
@@ -199,6 +201,16 @@ class TrackingController:
         self.Gamma = g.adapt_gain * self.scales**2 / self.inertia_scale * self.adapts
         K_s = self.K1 + D.T @ self.K2 @ D
         self._K_s_root_inv = np.linalg.inv(np.linalg.cholesky(0.5 * (K_s + K_s.T)))
+        H_inv = np.linalg.inv(H)
+        rate = max(float(np.max(self.lam)), g.null_gain, g.limit_gain)
+        self.coulomb_limit = coulomb_limit(
+            1.0 / np.diag(H_inv), self.period * np.diag(H_inv @ K_s), self.period, rate,
+            COULOMB_EPS,
+        )  # fmt: skip
+        lower, upper, floor = self._phi_box
+        upper = upper.copy()
+        upper[-self.n :] = np.minimum(upper[-self.n :], self.coulomb_limit)
+        self.phi_bounds = (lower, upper, floor)
 
     def posture_image_jacobian(self) -> np.ndarray:
         """D̂ (2, n) at q_posture for the point on the ray through y_d at the nominal depth:

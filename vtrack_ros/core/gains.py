@@ -150,6 +150,23 @@ def effective_inertia(
     return H + (V * (m_floor - m)) @ V.T
 
 
+def coulomb_limit(
+    free_inertia: np.ndarray, loop_gain: np.ndarray, period: float, rate: float, eps: float
+) -> np.ndarray:
+    """(n,) [N m]: the largest Coulomb parameter φ̂_c,i the sampled loop of joint i holds.
+
+    The Coulomb column sat(q̇_r/ε) feeds φ̂_c/ε · q̇_r forward, and q̇_r = −rate·e follows the
+    position error e (rate: λ, or the posture or limit gain): a position gain rate·(K + φ̂_c/ε)
+    beside the velocity gain m·rate + K (K = K_s,ii, m the free inertia, a = h·K/m). The held
+    double integrator m v̇ = −k_v v − k_p e is stable iff h k_p < 2 k_v (and h k_v/m < 2), so
+    φ̂_c < ε m (2 − a + 2a/(h·rate)) / h; half of that is returned (none without a rate).
+    """
+    if rate <= 0:
+        return np.full_like(free_inertia, np.inf)
+    a = loop_gain
+    return 0.5 * eps * free_inertia * (2.0 - a + 2.0 * a / (period * rate)) / period
+
+
 def model_gains(
     H: np.ndarray,
     D: np.ndarray,
