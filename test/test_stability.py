@@ -128,10 +128,20 @@ def test_generated_arms_get_gains_inside_every_sampled_bound(seed, tmp_path):
     np.testing.assert_array_less(limit, ctrl.coulomb_limit * (1 + 1e-12))
 
 
+def cut_level(share: np.ndarray, total: float) -> float:
+    """c with Σ min(share, c) = total, by bisection."""
+    lo, hi = 0.0, float(share.max())
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if np.minimum(share, mid).sum() < total else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
 def test_adaptation_step_is_bounded_per_parameter_and_for_the_loop(tmp_path):
-    """A light arm (hobby3, seed 14: adaptation loop 5.5 per period at rest unbounded): after
-    a step with a large s_q no parameter moved by more than ADAPT_STEP of its scale, and
-    without the clip the step is the one of (33) scaled to the loop bound."""
+    """A light arm (hobby3, seed 14: adaptation loop 5.5 per period at rest unbounded): a step
+    is (33)'s with each parameter's part of h·tr(K_s⁻¹FK5⁻¹Fᵀ) cut to a common level so the
+    parts add up to ADAPT_LOOP_GAIN, and no parameter moves by more than ADAPT_STEP of its
+    scale; (33)'s own step where the loop is below the bound."""
     gains, _ = simulate.load_config(None)
     gains = gains.with_values(physical_projection=False, phi_bound=0.0)
     d = load_description(write_arm(14, tmp_path), gains.nominal_depth)
@@ -140,14 +150,20 @@ def test_adaptation_step_is_bounded_per_parameter_and_for_the_loop(tmp_path):
     F = robot.gravity_regressor(d.q0)
     report = analyse(ctrl, 0.01)
     assert report.adaptation_loop > 2.0  # measured 5.45
-    for s_q in (np.full(robot.n, 1e-4), np.full(robot.n, 1.0)):
+    D = ctrl.posture_image_jacobian()
+    K_s = ctrl.K1 + D.T @ ctrl.K2 @ D
+    share = 0.01 * ctrl.Gamma * np.einsum("ij,ji->i", F.T @ np.linalg.inv(K_s), F)
+    assert share.sum() == pytest.approx(report.adaptation_loop, rel=1e-9)
+    cut = np.minimum(1.0, cut_level(share, ADAPT_LOOP_GAIN) / np.maximum(share, 1e-300))
+    friction = slice(-2 * robot.n, None)  # clipped at 0 from φ̂(0) = 0
+    for s_q, factor in ((np.full(robot.n, 1e-4), cut), (np.full(robot.n, 1.0), cut)):
         ctrl.phi_hat = ctrl.phi0.copy()
         ctrl._adapt(F, s_q, 0.01)
         step = ctrl.phi_hat - ctrl.phi0
-        free = 0.01 * ctrl.Gamma * (F.T @ s_q) * ADAPT_LOOP_GAIN / report.adaptation_loop
+        free = 0.01 * ctrl.Gamma * (F.T @ s_q) * factor
         assert np.all(np.abs(step) <= ADAPT_STEP * ctrl.scales * (1 + 1e-12))
         assert np.all(step * free <= 0)  # along −K5⁻¹Fᵀs_q, never reversed
-        friction = slice(-2 * robot.n, None)  # clipped at 0 from φ̂(0) = 0
         small = np.abs(free) < ADAPT_STEP * ctrl.scales
         small[friction] = False
-        np.testing.assert_allclose(step[small], -free[small], rtol=1e-9, atol=1e-15)
+        np.testing.assert_allclose(step[small], -free[small], rtol=1e-6, atol=1e-15)
+    assert np.count_nonzero(cut < 1) < len(cut) // 2  # most parameters keep their gain

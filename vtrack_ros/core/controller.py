@@ -90,6 +90,17 @@ def parameter_scales(
     return np.maximum(np.abs(phi0), np.array(floors))
 
 
+def water_fill(share: np.ndarray, total: float) -> np.ndarray:
+    """σ (m,) in (0, 1]: σ_j = min(1, c / share_j) with c such that Σ σ_j share_j = total
+    (< Σ share_j): the largest shares are cut to a common level c, the others kept."""
+    s = np.sort(share)
+    below = np.concatenate(([0.0], np.cumsum(s)[:-1]))  # Σ of the shares under the k-th
+    level = (total - below) / (len(s) - np.arange(len(s)))  # c if the k-th on are cut
+    c = level[np.argmax(level <= s)]
+    with np.errstate(divide="ignore"):
+        return np.minimum(1.0, c / share)
+
+
 def initial_x_hat(camera: Camera, T_e: np.ndarray, y: np.ndarray, depth: float) -> np.ndarray:
     """x̂(0) (3,): the point on the ray through pixel y at camera depth ``depth`` [m]."""
     ray = np.linalg.solve(camera.K, np.array([y[0], y[1], 1.0]))  # z = 1 in the camera frame
@@ -531,17 +542,19 @@ class TrackingController:
         The bounds depart from (33): a step changes the torque of the next period by
         −dt F K5⁻¹ Fᵀ s_q, which the sampled loop s⁺ = s − h H⁻¹(K_s s − F φ̃) holds only
         while dt·λmax(K_s⁻¹ F K5⁻¹ Fᵀ) < 1 (:mod:`~vtrack_ros.core.stability`); the step is
-        scaled down to ADAPT_LOOP_GAIN of that by its upper bound, the trace, and then each
-        parameter's step clipped to ADAPT_STEP of its scale. Both only shorten the step
+        scaled down to ADAPT_LOOP_GAIN of that by its upper bound, the trace, taking from the
+        parameters with the largest parts of it first (:func:`water_fill`: those a light
+        joint feels; the others keep their gain), and then each parameter's step clipped to
+        ADAPT_STEP of its scale. Both only shorten the step
         along −K5⁻¹ Fᵀ s_q (parameter by parameter, sign kept). Each projection is exact in
         the metric of the diagonal K5 onto a convex set that holds the true φ
         (C: :mod:`~vtrack_ros.core.physical`), so none moves φ̂ farther from it in that
         metric, and V (41) does not grow by them (test_equations)."""
         step = dt * self.Gamma * (F.T @ s_q)
-        W = self._K_s_root_inv @ F  # (n, n_phi): tr(K_s⁻¹ F Γ Fᵀ) = Σ W² Γ
-        loop = dt * float(np.sum(W * W @ self.Gamma))
-        if loop > ADAPT_LOOP_GAIN:
-            step = step * (ADAPT_LOOP_GAIN / loop)
+        W = self._K_s_root_inv @ F  # (n, n_phi): tr(K_s⁻¹ F Γ Fᵀ) = Σ_j Γ_j |W_:j|²
+        share = dt * self.Gamma * np.einsum("ij,ij->j", W, W)  # each parameter's part
+        if share.sum() > ADAPT_LOOP_GAIN:
+            step = step * water_fill(share, ADAPT_LOOP_GAIN)
         reach = ADAPT_STEP * self.scales
         phi = self.phi_hat - np.maximum(np.minimum(step, reach), -reach)
         lower, upper, floor = self.phi_bounds  # np.clip's result, cheaper; then the floor

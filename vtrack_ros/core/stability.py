@@ -23,8 +23,10 @@ follows e⁺ = e − h F K5⁻¹ Fᵀ s while s⁺ = s − h H⁻¹(K_s s − e)
 β = h²g/m, g = F K5⁻¹ Fᵀ) the poles solve z² − (2 − a) z + 1 − a + β = 0, inside the unit
 circle (Jury) iff β < a < 2 + β/2: h g < k, the torque one step adds must stay below the
 damping torque it answers. For the arm: h λmax(K_s⁻¹ F K5⁻¹ Fᵀ) < 1, which the controller
-keeps at ADAPT_LOOP_GAIN through the trace (:meth:`TrackingController._adapt`); this
-departs from (33), as does the step's clip at ADAPT_STEP of each parameter's scale.
+keeps at ADAPT_LOOP_GAIN through the trace, cutting the parameters with the largest parts
+of it first (:meth:`TrackingController._adapt`); this departs from (33), as does the step's
+clip at ADAPT_STEP of each parameter's scale. A Coulomb parameter feeds φ̂_c/ε·q̇_r forward,
+a position gain; :func:`~vtrack_ros.core.gains.coulomb_limit` bounds it for the same reason.
 
 **Others.** The observer (30) makes ξ decay at K4: h·K4 < 1; the kinematic baseline's
 velocity loop τ = F(q, q̇, q̇, k_v(q̇_d − q̇)) φ̂ has the per-period gain h·k_v (the model's

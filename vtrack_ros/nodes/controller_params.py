@@ -62,8 +62,9 @@ PARAMS = (
           min=0.0, exclusive_min=True),
     Param("image_bandwidth", G.image_bandwidth, "K2 from the model: added rate of ẑ s_y "
           "[rad/s]", min=0.0, exclusive_min=True),
-    Param("inertia_floor", G.inertia_floor, "least joint inertia used for the model gains and "
-          "the adaptation scale [kg m²]", min=0.0, exclusive_min=True),
+    Param("inertia_floor", G.inertia_floor, "model gains: modes of H lighter than this are "
+          "raised toward it as far as the sampled loop allows (h·ω₁·m̃/m ≤ 0.5) [kg m²]",
+          min=0.0, exclusive_min=True),
     Param("null_gain", G.null_gain, "posture gain in the null space of D̂ [1/s]; 0 = none",
           min=0.0),
     Param("q_posture", [], "posture of the null-space term and of the model gains, joints "
@@ -87,7 +88,8 @@ PARAMS = (
     Param("K4", G.K4, "observer gain [1/s], per image axis", min=0.0, exclusive_min=True,
           per_axis=2),
     Param("adapt_gain", G.adapt_gain, "adaptation gain γ: K5⁻¹ = γ diag(scale²) / h̄, h̄ the mean "
-          "joint inertia at q_posture; 0 = none", min=0.0),
+          "joint inertia at q_posture, each step bounded for the sampled loop; 0 = none",
+          min=0.0),
     Param("coulomb_scale", G.coulomb_scale, "adaptation scale floor of φ̂'s Coulomb friction "
           "parameters [N m] (K5⁻¹ grows with its square); 0 = not adapted, as in the paper's φ",
           min=0.0),
