@@ -195,6 +195,7 @@ def test_gain_summary_names_every_joint():
     text = ctrl.gain_summary()
     assert "from the model" in text
     assert all(j in text for j in robot.joint_names)
+    assert "per-period loop gain at most 0.35 (h = 0.01 s" in text  # 0.3 + 0.05, Gains()
 
 
 # --- redundancy ---------------------------------------------------------------------------------

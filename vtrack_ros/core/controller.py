@@ -11,7 +11,9 @@ selects the law: constructing a ``TrackingController`` gives the class of that n
 ``kinematic_ibvs``), each a small subclass behind the same ``step``.
 
 Gains K1 and K2 given empty are derived from the model at the posture q_posture (by default
-the first measured q): :func:`~vtrack_ros.core.gains.model_gains`. q̇_r carries a posture
+the first measured q) for the control period (the first step's dt):
+:func:`~vtrack_ros.core.gains.model_gains`; each adaptation step is bounded for the sampled
+loop (:meth:`TrackingController._adapt`, :mod:`vtrack_ros.core.stability`). q̇_r carries a posture
 term in the null space of D̂ and is bounded near the joint limits and by the velocity limits
 (:mod:`vtrack_ros.core.redundancy`), both additions to the paper's (16).
 """
@@ -242,10 +244,13 @@ class TrackingController:
             f"{j} {v:.4g}" for j, v in zip(names, np.diag(D.T @ self.K2 @ D), strict=True)
         )
         source = {True: "from the model", False: "explicit"}
+        H = self.robot.mass_matrix(self.q_posture)
+        loop = self.period * np.linalg.eigvals(np.linalg.solve(H, self.K1 + D.T @ self.K2 @ D))
         return (
             f"K1 ({source[self.gains.from_model('K1')]}): {k1}; image term D̂ᵀK2D̂ "
             f"({source[self.gains.from_model('K2')]}): {k2}; K2 diag "
-            f"{np.diag(self.K2).tolist()}"
+            f"{np.diag(self.K2).tolist()}; per-period loop gain at most "
+            f"{loop.real.max():.3g} (h = {self.period:g} s; stable below 2)"
         )
 
     def reset(self, x_hat: np.ndarray | None = None) -> None:

@@ -26,6 +26,8 @@ class Gains:
     dynamics does not grow with the arm's size: on the 3-DOF arm h̄ = 0.0167 kg m², and
     γ = 8.4 would be the former γ = 500 without h̄; without it a UR5 diverged). The default
     γ = 4 keeps a margin for actuation delay: at 8.4 the Panda diverged with 10 ms of it.
+    Each step is bounded for the sampled loop (ADAPT_LOOP_GAIN, ADAPT_STEP, the Coulomb
+    parameters by :func:`coulomb_limit`; :meth:`TrackingController._adapt`).
     ``coulomb_scale`` [N m] is the floor of the Coulomb parameters (an addition to the paper's
     φ, :mod:`vtrack_ros.core.robot`), whose φ̂(0) is 0: 0.05 adapts them to a plant's 0.02 N m
     within 10 s (core/controller.py's _SCALE_FLOOR says what the other values cost); 0 leaves
