@@ -17,14 +17,17 @@ from vtrack_ros.core.gains import (
     ADAPT_LOOP_GAIN,
     ADAPT_STEP,
     ControllerOptions,
+    Gains,
     coulomb_limit,
 )
+from vtrack_ros.core.robot import RobotModel
 from vtrack_ros.core.stability import (
     analyse,
     period_multiplier,
     stable_physics_step,
     stable_velocity_gain,
 )
+from vtrack_ros.paths import config_path
 
 SO101 = """urdf: package://example-robot-data/robots/so_arm_description/urdf/so101.urdf
 joints: [shoulder_pan, shoulder_lift, elbow_flex, wrist_flex, wrist_roll]
@@ -167,3 +170,25 @@ def test_adaptation_step_is_bounded_per_parameter_and_for_the_loop(tmp_path):
         small[friction] = False
         np.testing.assert_allclose(step[small], -free[small], rtol=1e-6, atol=1e-15)
     assert np.count_nonzero(cut < 1) < len(cut) // 2  # most parameters keep their gain
+
+
+def test_a_joint_without_inertia_is_refused_by_name_and_the_controller_still_builds():
+    """arm3dof with link 3 and the camera massless and no armature on joint 3: H₃₃ = 0."""
+    urdf = (config_path("arm3dof.urdf")).read_text()
+    for mass in ("0.1", "0.02"):
+        urdf = urdf.replace(f'<mass value="{mass}"/>', '<mass value="0.0"/>')
+    for inertia in (
+        'ixx="0.000005" ixy="0" ixz="0" iyy="0.0001376" iyz="0" izz="0.0001376"',
+        'ixx="0.000002" ixy="0" ixz="0" iyy="0.000002" iyz="0" izz="0.000002"',
+    ):
+        urdf = urdf.replace(inertia, 'ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"')
+    robot = RobotModel.from_urdf(urdf, "camera_optical_frame", armature=np.array([0.01, 0.01, 0]))
+    d = load_description("arm3dof", 0.45)
+    assert robot.mass_matrix(d.q0)[2, 2] == 0.0
+    ctrl = TrackingController(robot, d.camera(), Gains(), q_posture=d.q0)
+    assert np.all(np.linalg.eigvalsh(ctrl.K1) > 0)  # positive definite, as (46) needs
+    report = analyse(ctrl, 0.01)
+    assert report.verdict == "refused"
+    refused = [p for p in report.problems if p.level == "refused"]
+    assert [p.joint for p in refused] == ["joint3"]
+    assert "armature" in refused[0].fix and "lock" in refused[0].fix

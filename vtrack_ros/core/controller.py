@@ -31,6 +31,7 @@ from vtrack_ros.core.camera import Camera
 from vtrack_ros.core.gains import (
     ADAPT_LOOP_GAIN,
     ADAPT_STEP,
+    LEAST_MODE,
     ControllerOptions,
     Gains,
     coulomb_limit,
@@ -214,7 +215,7 @@ class TrackingController:
         self.Gamma = g.adapt_gain * self.scales**2 / self.inertia_scale * self.adapts
         K_s = self.K1 + D.T @ self.K2 @ D
         self._K_s_root_inv = np.linalg.inv(np.linalg.cholesky(0.5 * (K_s + K_s.T)))
-        H_inv = np.linalg.inv(H)
+        H_inv = np.linalg.inv(H + LEAST_MODE * np.eye(self.n))  # a massless joint: ~1/LEAST_MODE
         rate = max(float(np.max(self.lam)), g.null_gain, g.limit_gain)
         self.coulomb_limit = coulomb_limit(
             1.0 / np.diag(H_inv), self.period * np.diag(H_inv @ K_s), self.period, rate,

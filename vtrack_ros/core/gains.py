@@ -128,6 +128,7 @@ class Gains:
 FLOOR_LOOP_GAIN = 0.5  # h · λmax(H⁻¹ K1) the inertia floor may raise K1 to
 ADAPT_LOOP_GAIN = 0.5  # h · tr(K⁻¹ F K5⁻¹ Fᵀ) per adaptation step, at most
 ADAPT_STEP = 0.1  # |Δφ̂_i| ≤ ADAPT_STEP · scale_i per period
+LEAST_MODE = 1e-12  # kg m²: least mode of H̃ (keeps K1 positive definite)
 
 
 def effective_inertia(
@@ -141,14 +142,15 @@ def effective_inertia(
     h·bandwidth·m̃/m of K1 = bandwidth·H̃ in that mode stays ≤ max(h·bandwidth,
     FLOOR_LOOP_GAIN): a 4e-5 kg m² wrist is controlled as what it is, not as 1e-3 kg m²
     (h·30·25 = 7.5 per period, a sign reversal every period). H̃ = H exactly when no mode is
-    below the floor.
+    below the floor; a mode without inertia gets LEAST_MODE, so that K1 stays positive
+    definite (such a joint cannot be controlled: :mod:`~vtrack_ros.core.stability` refuses it).
     """
     H = 0.5 * (H + H.T)
     m, V = np.linalg.eigh(H)
     if np.all(m >= inertia_floor):
         return H
     c = max(1.0, FLOOR_LOOP_GAIN / (period * bandwidth))
-    m_floor = np.maximum(m, np.minimum(inertia_floor, c * np.maximum(m, 0.0)))
+    m_floor = np.maximum(np.maximum(m, np.minimum(inertia_floor, c * m)), LEAST_MODE)
     return H + (V * (m_floor - m)) @ V.T
 
 

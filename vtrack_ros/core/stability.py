@@ -42,7 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vtrack_ros.core.controller import TrackingController
-from vtrack_ros.core.gains import ADAPT_LOOP_GAIN
+from vtrack_ros.core.gains import ADAPT_LOOP_GAIN, LEAST_MODE
 
 NO_REVERSAL = 1.0  # per-period gain above which a loop reverses its sign every period
 UNSTABLE = 2.0  # per-period gain at which it diverges (no friction)
@@ -144,8 +144,8 @@ def analyse(
     image = D.T @ c.K2 @ D
     K_s = c.K1 + image
     problems: list[Problem] = []
-    H_inv = np.linalg.inv(H) if np.linalg.eigvalsh(H)[0] > 0 else np.linalg.pinv(H)
-    free = 1.0 / np.maximum(np.diag(H_inv), 1e-300)
+    H_inv = np.linalg.inv(H + LEAST_MODE * np.eye(len(H)))  # a massless joint: ~1/LEAST_MODE
+    free = 1.0 / np.diag(H_inv)
     damping = np.asarray(robot.friction, dtype=float)
     armature = np.asarray(robot.model.armature, dtype=float)
     resolution = _resolution(robot, torque_resolution)
