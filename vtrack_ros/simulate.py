@@ -33,6 +33,7 @@ import numpy as np
 import yaml
 
 from vtrack_ros.analysis.metrics import summarize
+from vtrack_ros.check_robot import start_warnings
 from vtrack_ros.core.baselines import make_controller
 from vtrack_ros.core.camera import Camera
 from vtrack_ros.core.controller import initial_x_hat
@@ -481,6 +482,8 @@ def main(argv: list[str] | None = None) -> int:
             seed=args.seed,
             settle=args.duration / 2 if args.settle is None else args.settle,
         )
+        for line in start_warnings(settings.robot, args.config):
+            print(f"vtrack simulate: {line}", file=sys.stderr)
         result = run(settings, gains)
     except (ValueError, OSError) as exc:
         print(f"vtrack simulate: error: {exc}")
