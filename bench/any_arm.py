@@ -1,0 +1,181 @@
+"""Any arm: every serial arm of example-robot-data and a hundred generated arms, ROS-free.
+
+    python bench/any_arm.py [--seeds 1-100] [--named all|none|ur5,panda,...] [--workers 2]
+                            [--duration 20] [--out docs/data/any_arm.json]
+
+Each arm runs `vtrack simulate`'s closed loop (:func:`vtrack_ros.simulate.run`) with the
+shipped config/controller.yaml, the default 4 cm, 0.3 Hz circle at 0.45 m along the optical
+axis at q0, for ``--duration`` s: once with the exact model and once with every dynamic
+parameter of the controller's model × 0.5 (``--param-scale 0.5``); the RMS image error over
+the second half. An arm passes with ≤ 1 px exact and ≤ 2 px at 0.5×. The named arms are the
+robot descriptions of config/robots/ (the URDFs of example-robot-data as installed); the
+generated ones come from test/arm_factory.py (seeds ``--seeds``). A run that fails is listed
+with its cause (an error, a divergence and when, a plant state that is not finite, or the RMS)
+and the warnings `vtrack check-robot` gives for the arm before any run.
+
+Results: printed, and written as JSON to ``--out`` (date, machine, load, commit, command, one
+row per arm and scale).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from dataclasses import replace
+from multiprocessing import Pool
+from pathlib import Path
+
+import numpy as np
+from provenance import code_version
+from results import load_average, machine
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "test"))  # the arm generator of the test suite
+from arm_factory import generate_arm, write_arm  # noqa: E402
+
+from vtrack_ros.check_robot import start_warnings  # noqa: E402
+from vtrack_ros.core.description import robots_dir  # noqa: E402
+from vtrack_ros.simulate import SimSettings, load_config, run  # noqa: E402
+
+NAMED = ("ur3", "ur5", "ur10", "panda", "kinova", "xarm7", "z1", "so101", "tiago_arm",
+         "baxter_left", "baxter_right")  # fmt: skip
+LIMITS = {1.0: 1.0, 0.5: 2.0}  # param_scale -> RMS [px] a run must stay within
+
+
+def _seeds(text: str) -> list[int]:
+    """``"1-100"`` or ``"3,5,9"`` (or both, comma-separated) as a list of seeds."""
+    out: list[int] = []
+    for part in filter(None, text.split(",")):
+        lo, _, hi = part.partition("-")
+        out += list(range(int(lo), int(hi or lo) + 1))
+    return out
+
+
+def _run(path: str, scale: float, duration: float) -> dict:
+    """One closed-loop run of the description at ``path``: its row (RMS, cause, ...)."""
+    gains, sim = load_config(None)
+    settings = replace(
+        SimSettings(**sim), robot=path, duration=duration, settle=duration / 2, param_scale=scale
+    )
+    start = time.perf_counter()
+    row: dict = {"param_scale": scale}
+    try:
+        result = run(settings, gains)
+    except Exception as exc:  # any failure is a row of the bench, with its cause
+        row.update(ok=False, rms_px=None, cause=f"{type(exc).__name__}: {exc}".splitlines()[0])
+        return row
+    s = result.summary
+    row.update(
+        rms_px=s["image_error_rms_px"],
+        max_px=s["image_error_max_px"],
+        torque_peak_nm=s["torque_peak_nm"],
+        diverged=s["diverged"],
+        joint_limit_excess_rad=s["joint_limit_excess_rad"],
+        wall_s=round(time.perf_counter() - start, 2),
+    )
+    cause = None
+    if s["diverged"]:
+        t_end = len(result.tau_plant) * settings.physics_period  # the last step simulated
+        finite = bool(np.all(np.isfinite(result.q)))
+        cause = f"diverged at t = {t_end:.2f} s" + ("" if finite else ", plant state not finite")
+    elif s["image_error_rms_px"] is None or s["image_error_rms_px"] > LIMITS[scale]:
+        cause = f"RMS {s['image_error_rms_px']:.3f} px > {LIMITS[scale]:g} px"
+    row.update(ok=cause is None, cause=cause)
+    return row
+
+
+def _arm(job: tuple[str, str, int | None, str, float]) -> dict:
+    """Both runs of one arm (named, or generated from a seed into ``directory``)."""
+    kind, name, seed, directory, duration = job
+    if seed is not None:
+        path = str(write_arm(seed, directory))
+        arm = generate_arm(seed)
+        info = {"family": arm.family, "joints": len(arm.joints), "seed": seed}
+    else:
+        path = str(robots_dir() / f"{name}.yaml")
+        if not Path(path).is_file():
+            return {"arm": name, "kind": kind, "runs": [], "cause": f"no {path}"}
+        info = {}
+    try:
+        warnings = start_warnings(path)
+    except Exception as exc:  # reported, as a run's failure is
+        warnings = [f"check-robot failed: {type(exc).__name__}: {exc}".splitlines()[0]]
+    runs = [_run(path, scale, duration) for scale in LIMITS]
+    return {"arm": name, "kind": kind, **info, "warnings": warnings, "runs": runs}
+
+
+def _line(row: dict) -> str:
+    if not row["runs"]:
+        return f"{row['arm']:<14} {row['cause']}"
+    cells = []
+    for r in row["runs"]:
+        rms = "—" if r["rms_px"] is None else f"{r['rms_px']:.3f}"
+        cells.append(
+            f"{r['param_scale']:g}×: {rms:>8} px" + ("" if r["ok"] else f" ({r['cause']})")
+        )
+    family = f"{row.get('family', '')} {row.get('joints', '')}".strip()
+    return f"{row['arm']:<14} {family:<10} " + "; ".join(cells)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--seeds", default="1-100", help="generated arms, e.g. 1-100 or 3,5 ('' none)")
+    p.add_argument("--named", default="all", help="all, none or a comma-separated list")
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--duration", type=float, default=20.0, help="s")
+    p.add_argument("--out", default=str(ROOT / "docs" / "data" / "any_arm.json"))
+    args = p.parse_args(argv)
+    named = NAMED if args.named == "all" else [] if args.named == "none" else args.named.split(",")
+    command = " ".join(["python bench/any_arm.py", *(sys.argv[1:] if argv is None else argv)])
+    header = {"date_machine": machine(), "load_start": load_average(), "code": code_version(),
+              "command": command}  # fmt: skip
+    print(f"any arm: {header['date_machine']}, load {header['load_start']}, {header['code']}")
+    start = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="any_arm_") as directory:
+        jobs = [("named", n, None, directory, args.duration) for n in named]
+        jobs += [
+            ("generated", f"gen{s:03d}", s, directory, args.duration) for s in _seeds(args.seeds)
+        ]
+        rows = []
+        with Pool(max(1, min(args.workers, 2))) as pool:  # the machine is shared: 2 at most
+            for row in pool.imap_unordered(_arm, jobs):
+                print(_line(row), flush=True)
+                rows.append(row)
+    order = {job[1]: i for i, job in enumerate(jobs)}
+    rows.sort(key=lambda r: order[r["arm"]])
+    summary = {}
+    for kind in ("named", "generated"):
+        group = [r for r in rows if r["kind"] == kind]
+        summary[kind] = {"arms": len(group)} | {
+            f"ok_{scale:g}x": sum(
+                any(x["ok"] and x["param_scale"] == scale for x in r["runs"]) for r in group
+            )
+            for scale in LIMITS
+        }
+    print("\nsummary:", json.dumps(summary))
+    print("failures:")
+    for row in rows:
+        for r in row["runs"] or [{"param_scale": "-", "cause": row["cause"], "ok": False}]:
+            if not r["ok"]:
+                warned = "; ".join(row.get("warnings", [])) or "no check-robot warning"
+                print(f"  {row['arm']} {r['param_scale']}×: {r['cause']} [{warned}]")
+    record = header | {
+        "load_end": load_average(),
+        "wall_s": round(time.perf_counter() - start, 1),
+        "duration_s": args.duration,
+        "limits_px": {f"{k:g}": v for k, v in LIMITS.items()},
+        "summary": summary,
+        "rows": rows,
+    }
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(record, indent=1) + "\n")
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
