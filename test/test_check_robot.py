@@ -2,9 +2,9 @@
 description; the report names every joint; the picture shows the arm; `vtrack simulate` prints
 the warnings at start.
 
-The warned arm is a generated one (test/arm_factory.py) whose camera is turned about its optical
-axis after the fact, so its image is not upright at q0; the fix check-robot names is applied and
-must make it upright again.
+The warned arms are the shipped UR5 with its camera turned about its optical axis (the image is
+not upright at q0; the fix check-robot names is applied and must make it ready again) or its
+elbow started 0.03 rad from its limit; the refused ones lack a joint of q0 or name no link.
 """
 
 from __future__ import annotations
@@ -15,7 +15,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from arm_factory import write_arm
 from matplotlib.image import imread
 
 from vtrack_ros import check_robot, simulate
@@ -29,14 +28,27 @@ def _rz(deg: float) -> np.ndarray:
     return T
 
 
-def _turned(tmp_path: Path, seed: int, deg: float) -> tuple[Path, np.ndarray]:
-    """A generated arm's description with its hand_eye turned ``deg`` about the optical z."""
-    path = write_arm(seed, tmp_path)
-    data = yaml.safe_load(path.read_text())
-    T = np.array(data["hand_eye"]).reshape(4, 4) @ _rz(deg)
-    data["hand_eye"] = T.reshape(-1).tolist()
+UR5 = load_description("ur5")
+
+
+def _ur5(tmp_path: Path, **changes: object) -> Path:
+    """The shipped UR5's description with some keys changed, as tmp_path/ur5_changed.yaml."""
+    data = {
+        "urdf": str(UR5.urdf_path),
+        "camera_link": UR5.camera_link,
+        "hand_eye": UR5.hand_eye_list,
+        "q0": UR5.q0.tolist(),
+        **changes,
+    }
+    path = tmp_path / "ur5_changed.yaml"
     path.write_text(yaml.safe_dump(data))
-    return path, T
+    return path
+
+
+def _turned(tmp_path: Path, deg: float) -> tuple[Path, np.ndarray]:
+    """The UR5 with its hand_eye turned ``deg`` about the optical z axis."""
+    T = UR5.hand_eye @ _rz(deg)
+    return _ur5(tmp_path, hand_eye=T.reshape(-1).tolist()), T
 
 
 def test_ur5_is_ready_and_every_joint_is_named(tmp_path, capsys):
@@ -65,30 +77,25 @@ def test_picture_shows_the_arm_the_view_cone_and_the_path(tmp_path):
 
 
 def test_turned_image_is_warned_and_the_fix_makes_it_upright(tmp_path, capsys):
-    path, T = _turned(tmp_path, 3, 70.0)
+    path, T = _turned(tmp_path, 70.0)
     assert check_robot.main([str(path), "--no-picture"]) == 1
     out = capsys.readouterr().out
-    assert "warning: the image is turned 70° from upright" in out
-    assert out.strip().splitlines()[-1].startswith("verdict: warnings (1): turn hand_eye")
+    assert "warning: hand_eye: the image is turned 70° from upright" in out
+    assert "turn hand_eye" in out.strip().splitlines()[-1]
     turn = float(re.search(r"Rz\((-?\d+)°\)", out).group(1))
-    data = yaml.safe_load(path.read_text())
-    data["hand_eye"] = (T @ _rz(turn)).reshape(-1).tolist()
-    path.write_text(yaml.safe_dump(data))
+    path = _ur5(tmp_path, hand_eye=(T @ _rz(turn)).reshape(-1).tolist())
     assert check_robot.main([str(path), "--no-picture"]) == 0
     assert "image upright" in capsys.readouterr().out
 
 
 def test_q0_at_a_limit_is_warned_with_the_joint(tmp_path, capsys):
-    path = write_arm(4, tmp_path)
-    data = yaml.safe_load(path.read_text())
-    robot = load_description(path)
-    upper = robot.robot_model().model.upperPositionLimit
-    data["q0"][1] = float(upper[1]) - 0.03
-    path.write_text(yaml.safe_dump(data))
-    assert check_robot.main([str(path), "--no-picture"]) == 1
+    upper = UR5.robot_model().model.upperPositionLimit
+    q0 = UR5.q0.copy()
+    q0[2] = upper[2] - 0.03  # the elbow
+    assert check_robot.main([str(_ur5(tmp_path, q0=q0.tolist())), "--no-picture"]) == 1
     out = capsys.readouterr().out
-    assert f"warning: q0: {robot.joints[1]} = " in out
-    assert f"move q0's {robot.joints[1]} at least" in out
+    assert "warning: elbow_joint: q0 = " in out
+    assert "move q0's elbow_joint at least" in out
 
 
 @pytest.mark.parametrize(
@@ -96,14 +103,7 @@ def test_q0_at_a_limit_is_warned_with_the_joint(tmp_path, capsys):
     [({"q0": [0.0, 0.1]}, "q0 needs 6 numbers"), ({"camera_link": "nose"}, "camera_link 'nose'")],
 )
 def test_unusable_description_is_refused(tmp_path, capsys, change, named):
-    data = {
-        "urdf": "package://example-robot-data/robots/ur_description/urdf/ur5_robot.urdf",
-        "camera_link": "tool0",
-        "q0": [-0.03, -1.8, 1.77, 0.03, 1.54, 0.0],
-        **change,
-    }
-    path = tmp_path / "bad.yaml"
-    path.write_text(yaml.safe_dump(data))
+    path = _ur5(tmp_path, **change)
     assert check_robot.main([str(path), "--no-picture"]) == 2
     last = capsys.readouterr().out.strip().splitlines()[-1]
     assert last.startswith("verdict: refused") and named in last and str(path) in last
@@ -111,7 +111,7 @@ def test_unusable_description_is_refused(tmp_path, capsys, change, named):
 
 
 def test_simulate_prints_the_warnings_at_start(tmp_path, capsys):
-    path, _ = _turned(tmp_path, 3, 180.0)
+    path, _ = _turned(tmp_path, 180.0)
     simulate.main(["--robot", str(path), "--duration", "0.05"])
     err = capsys.readouterr().err
-    assert "vtrack simulate: check-robot warning: the image is turned 180° from upright" in err
+    assert "vtrack simulate: check-robot warning: hand_eye: the image is turned 180°" in err

@@ -23,27 +23,16 @@ import numpy as np
 import pinocchio as pin
 
 from vtrack_ros.core import jacobians as jac
-from vtrack_ros.core.controller import TrackingController, initial_x_hat
+from vtrack_ros.core.controller import TrackingController
 from vtrack_ros.core.description import DescriptionError, RobotDescription, load_description
 from vtrack_ros.core.gains import ControllerOptions, GainError
+from vtrack_ros.core.stability import Problem, analyse
 from vtrack_ros.core.trajectories import TrajectorySpec, make_trajectory
 
 LIMIT_MARGIN = 0.1  # rad: a q0 closer to a limit leaves the target's motion no room
 SINGULAR_RATIO = 0.05  # σ_min/σ_max of D̂/ẑ below this: near a singular pose at q0
 UPRIGHT_DEG = 30.0  # image "down" within this of the world's down counts as upright
 CLEARANCE = 0.05  # m: the target's path closer than this to a link is inside the arm
-
-
-@dataclass(frozen=True)
-class Problem:
-    """One finding that is not right: ``level`` "warning" or "refused", and what to do."""
-
-    level: str
-    text: str
-    fix: str
-
-    def line(self) -> str:
-        return f"{self.level}: {self.text}; fix: {self.fix}"
 
 
 @dataclass
@@ -68,10 +57,9 @@ class Findings:
             return "verdict: ready"
         refused = [p for p in self.problems if p.level == "refused"]
         if refused:
-            return f"verdict: refused ({refused[0].text})"
-        return f"verdict: warnings ({len(self.problems)}): " + "; ".join(
-            p.fix for p in self.problems
-        )
+            return f"verdict: refused ({refused[0].joint}: {refused[0].what})"
+        fixes = dict.fromkeys(p.fix for p in self.problems)  # each once, in order
+        return f"verdict: warnings ({len(self.problems)}): " + "; ".join(fixes)
 
 
 def inspect(robot: str | Path, config: str | Path | None = None) -> Findings:
@@ -93,12 +81,14 @@ def inspect(robot: str | Path, config: str | Path | None = None) -> Findings:
             ControllerOptions(settings.controller_type, torque_limit=model.effort_limit),
             q_posture=desc.q0,
         )
+        report = analyse(controller, settings.control_period, settings.physics_period)
     except (DescriptionError, GainError, ValueError, OSError) as exc:
-        out.problems.append(Problem("refused", str(exc), _refusal_fix(exc)))
+        key = "config" if isinstance(exc, GainError) else "description"
+        out.problems.append(Problem("refused", key, str(exc), _refusal_fix(exc)))
         return out
     out.robot = desc
     _chain(out, desc, model)
-    _joints(out, desc, model, controller)
+    _joints(out, desc, model, controller, report)
     _camera(out, desc, model, camera, controller, settings.trajectory)
     return out
 
@@ -122,46 +112,53 @@ def _chain(out: Findings, desc: RobotDescription, model) -> None:
         out.lines.append(f"  locked (held at these positions, rad or m): {locked}")
 
 
-def _joints(out: Findings, desc: RobotDescription, model, controller) -> None:
-    """Per joint: q0, limits and their margins, damping, armature, effort; the gains."""
-    pm = model.model
-    lower, upper = pm.lowerPositionLimit, pm.upperPositionLimit
-    K1 = np.diag(controller.K1)
-    T_e, J = model.kinematics(desc.q0)  # the image term at y_d, as the gains are derived
-    y_d, camera = controller.y_d, controller.camera
-    D = jac.D_matrix(
-        camera, T_e, J, y_d, initial_x_hat(camera, T_e, y_d, controller.gains.nominal_depth)
-    )
-    K_img = np.diag(D.T @ controller.K2 @ D)
+COLUMNS = (  # (title, unit, width) of the per-joint table
+    ("q0", "rad", 8), ("margin", "rad", 8), ("inertia", "kg m²", 9), ("free", "kg m²", 9),
+    ("damping", "N m s", 9), ("armature", "kg m²", 9), ("K1", "N m s", 9), ("DᵀK2D", "N m s", 9),
+    ("k_max", "N m s", 9), ("h·gain", "", 8), ("physics", "step s", 8),
+)  # fmt: skip
+
+
+def _joints(out: Findings, desc: RobotDescription, model, controller, report) -> None:
+    """Per joint (:func:`~vtrack_ros.core.stability.analyse` at the control period): q0 and
+    its margin to the limits, the inertia H_ii (with armature) and the free one 1/(H⁻¹)_ii,
+    damping, armature, the gains K1 and D̂ᵀK2D̂ (diagonals), the largest stable velocity gain,
+    the joint's per-period loop gain and the stable explicit physics step; then the loops."""
+    lower, upper = model.model.lowerPositionLimit, model.model.upperPositionLimit
+    h = report.period
     out.lines += [
         "",
-        f"  {'joint':<22}{'q0':>8}{'margin':>8}{'damping':>9}{'armature':>10}{'effort':>9}"
-        f"{'K1':>10}{'DᵀK2D':>10}",
-        f"  {'':<22}{'rad':>8}{'rad':>8}{'N m s':>9}{'kg m²':>10}{'N m':>9}"
-        f"{'N m s':>10}{'N m s':>10}",
+        f"  per joint at q0, control period {h:g} s (k_max: the largest stable velocity gain; "
+        "h·gain: the joint's per-period loop gain, stable below 2):",
+        "  " + f"{'joint':<22}" + "".join(f"{t:>{w}}" for t, _, w in COLUMNS),
+        "  " + f"{'':<22}" + "".join(f"{u:>{w}}" for _, u, w in COLUMNS),
     ]
-    for i, j in enumerate(desc.joints):
+    for i, (j, js) in enumerate(zip(desc.joints, report.joints, strict=True)):
         margin = min(desc.q0[i] - lower[i], upper[i] - desc.q0[i])
-        out.lines.append(
-            f"  {j:<22}{desc.q0[i]:>8.3f}{margin:>8.3f}{model.friction[i]:>9.3g}"
-            f"{pm.armature[i]:>10.3g}{model.effort_limit[i]:>9.3g}{K1[i]:>10.3g}{K_img[i]:>10.3g}"
-        )
+        values = (desc.q0[i], margin, js.inertia, js.free_inertia, js.damping, js.armature,
+                  js.K1, js.image, js.gain_limit, js.loop_gain, js.physics_step)  # fmt: skip
+        cells = [f"{desc.q0[i]:>8.3f}", f"{margin:>8.3f}"]
+        cells += [f"{v:>{w}.3g}" for v, (_, _, w) in zip(values[2:], COLUMNS[2:], strict=True)]
+        out.lines.append(f"  {j:<22}" + "".join(cells))
         if margin < LIMIT_MARGIN:
-            out.problems.append(
-                Problem(
-                    "warning",
-                    f"q0: {j} = {desc.q0[i]:g} is {margin:.3f} rad from its limit "
-                    f"[{lower[i]:g}, {upper[i]:g}]",
-                    f"move q0's {j} at least {LIMIT_MARGIN:g} rad inside its limits",
-                )
-            )
+            out.problems.append(Problem(
+                "warning", j, f"q0 = {desc.q0[i]:g} is {margin:.3f} rad from its limit "
+                f"[{lower[i]:g}, {upper[i]:g}]",
+                f"move q0's {j} at least {LIMIT_MARGIN:g} rad inside its limits",
+            ))  # fmt: skip
     g = controller.gains
     source = "from the model at q0" if g.from_model("K1") else "explicit"
     K2 = ", ".join(f"{v:.3g}" for v in np.diag(controller.K2))
-    out.lines.append(
-        f"  K1 {source}; K2 diag ({K2}) N m/(px² m) s; adaptation K5⁻¹ = {g.adapt_gain:g} "
-        f"scale² / {controller.inertia_scale:.3g} kg m² (mean joint inertia)"
-    )
+    modes = report.mode_loop_gains
+    loops = ", ".join(f"{k} {v:.2g}" for k, v in report.loops.items())
+    out.lines += [
+        f"  K1, K2 {source}: K2 diag ({K2}) N m/(px² m) s; adaptation K5⁻¹ = {g.adapt_gain:g} "
+        f"scale² / {controller.inertia_scale:.3g} kg m² (mean joint inertia)",
+        f"  per-period loop gains: the modes of h·H⁻¹(K1 + D̂ᵀK2D̂) {modes[0]:.2g} to "
+        f"{modes[-1]:.2g} (reverse above 1, diverge above 2), the adaptation "
+        f"{report.adaptation_loop:.2g}, {loops}",
+    ]
+    out.problems += report.problems
 
 
 def _camera(out: Findings, desc, model, camera, controller, spec: TrajectorySpec) -> None:
@@ -188,7 +185,8 @@ def _camera(out: Findings, desc, model, camera, controller, spec: TrajectorySpec
         out.problems.append(
             Problem(
                 "warning",
-                f"q0 is near a singular pose: the image Jacobian's singular values are "
+                "q0",
+                f"near a singular pose: the image Jacobian's singular values are "
                 f"{sigma[0]:.0f} and {sigma[-1]:.0f} px/rad",
                 "choose a q0 with the elbow and the wrist bent (no two joint axes in line)",
             )
@@ -213,6 +211,7 @@ def _camera(out: Findings, desc, model, camera, controller, spec: TrajectorySpec
         out.problems.append(
             Problem(
                 "warning",
+                "q0",
                 f"the target's path passes {clear:.3f} m from a link of the arm at q0",
                 "choose a q0 that looks away from the arm, or a target_center in front of it",
             )
@@ -233,6 +232,7 @@ def _upright(out: Findings, T_c: np.ndarray) -> None:
     out.problems.append(
         Problem(
             "warning",
+            "hand_eye",
             f"the image is turned {roll}° from upright at q0",
             f"turn hand_eye's rotation {-roll}° about its optical z axis "
             f"(R · Rz({-roll}°)), or choose a q0 whose last joint turns it",
