@@ -11,7 +11,7 @@ the second half. An arm passes with ≤ 1 px exact and ≤ 2 px at 0.5×. The na
 robot descriptions of config/robots/ (the URDFs of example-robot-data as installed); the
 generated ones come from test/arm_factory.py (seeds ``--seeds``). A run that fails is listed
 with its cause (an error, a divergence and when, a plant state that is not finite, or the RMS)
-and the warnings `vtrack check-robot` gives for the arm before any run.
+and what `vtrack check-robot` said of the arm before any run (its problems, in the JSON).
 
 Results: printed, and written as JSON to ``--out`` (date, machine, load, commit, command, one
 row per arm and scale).
@@ -36,7 +36,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "test"))  # the arm generator of the test suite
 from arm_factory import generate_arm, write_arm  # noqa: E402
 
-from vtrack_ros.check_robot import start_warnings  # noqa: E402
+from vtrack_ros.check_robot import inspect  # noqa: E402
 from vtrack_ros.core.description import robots_dir  # noqa: E402
 from vtrack_ros.simulate import SimSettings, load_config, run  # noqa: E402
 
@@ -99,12 +99,22 @@ def _arm(job: tuple[str, str, int | None, str, float]) -> dict:
         if not Path(path).is_file():
             return {"arm": name, "kind": kind, "runs": [], "cause": f"no {path}"}
         info = {}
-    try:
-        warnings = start_warnings(path)
-    except Exception as exc:  # reported, as a run's failure is
-        warnings = [f"check-robot failed: {type(exc).__name__}: {exc}".splitlines()[0]]
+    found = inspect(path)
+    problems = [
+        {"level": p.level, "joint": p.joint, "what": p.what, "fix": p.fix} for p in found.problems
+    ]
     runs = [_run(path, scale, duration) for scale in LIMITS]
-    return {"arm": name, "kind": kind, **info, "warnings": warnings, "runs": runs}
+    return {"arm": name, "kind": kind, **info, "check_robot": problems, "runs": runs}
+
+
+def _warned(row: dict) -> str:
+    """What check-robot said of the arm before its runs, in a few words."""
+    problems = row.get("check_robot", [])
+    if not problems:
+        return "check-robot: ready"
+    subjects = ", ".join(dict.fromkeys(p["joint"] for p in problems))
+    levels = "refused" if any(p["level"] == "refused" for p in problems) else "warnings"
+    return f"check-robot: {levels} on {subjects}"
 
 
 def _line(row: dict) -> str:
@@ -158,10 +168,11 @@ def main(argv: list[str] | None = None) -> int:
     print("\nsummary:", json.dumps(summary))
     print("failures:")
     for row in rows:
-        for r in row["runs"] or [{"param_scale": "-", "cause": row["cause"], "ok": False}]:
+        if not row["runs"]:
+            print(f"  {row['arm']}: {row['cause']}")
+        for r in row["runs"]:
             if not r["ok"]:
-                warned = "; ".join(row.get("warnings", [])) or "no check-robot warning"
-                print(f"  {row['arm']} {r['param_scale']}×: {r['cause']} [{warned}]")
+                print(f"  {row['arm']} {r['param_scale']:g}×: {r['cause']} [{_warned(row)}]")
     record = header | {
         "load_end": load_average(),
         "wall_s": round(time.perf_counter() - start, 1),
