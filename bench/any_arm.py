@@ -1,7 +1,7 @@
 """Any arm: every serial arm of example-robot-data and a hundred generated arms, ROS-free.
 
     python bench/any_arm.py [--seeds 1-100] [--named all|none|ur5,panda,...] [--workers 2]
-                            [--duration 20] [--out docs/data/any_arm.json]
+                            [--duration 20] [--data-dir docs/data]
 
 Each arm runs `vtrack simulate`'s closed loop (:func:`vtrack_ros.simulate.run`) with the
 shipped config/controller.yaml, the default 4 cm, 0.3 Hz circle at 0.45 m along the optical
@@ -13,8 +13,9 @@ generated ones come from test/arm_factory.py (seeds ``--seeds``). A run that fai
 with its cause (an error, a divergence and when, a plant state that is not finite, or the RMS)
 and what `vtrack check-robot` said of the arm before any run (its problems, in the JSON).
 
-Results: printed, and written as JSON to ``--out`` (date, machine, load, commit, command, one
-row per arm and scale).
+Results: printed, and written to ``--data-dir``/any_arm.json (:class:`results.Run`: date,
+machine, load, commit, command; the data: one row per arm with its runs), which
+bench/templates/any_arm.py words.
 """
 
 from __future__ import annotations
@@ -29,8 +30,7 @@ from multiprocessing import Pool
 from pathlib import Path
 
 import numpy as np
-from provenance import code_version
-from results import load_average, machine
+from results import DATA, Run
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "test"))  # the arm generator of the test suite
@@ -97,9 +97,11 @@ def _arm(job: tuple[str, str, int | None, str, float]) -> dict:
     else:
         path = str(robots_dir() / f"{name}.yaml")
         if not Path(path).is_file():
-            return {"arm": name, "kind": kind, "runs": [], "cause": f"no {path}"}
+            return {"arm": name, "kind": kind, "runs": [], "cause": f"no config/robots/{name}.yaml"}
         info = {}
     found = inspect(path)
+    if found.robot is not None:
+        info["joints"] = len(found.robot.joints)
     problems = [
         {"level": p.level, "joint": p.joint, "what": p.what, "fix": p.fix} for p in found.problems
     ]
@@ -136,14 +138,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--named", default="all", help="all, none or a comma-separated list")
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--duration", type=float, default=20.0, help="s")
-    p.add_argument("--out", default=str(ROOT / "docs" / "data" / "any_arm.json"))
+    p.add_argument("--data-dir", default=str(DATA), help="where any_arm.json goes")
     args = p.parse_args(argv)
     named = NAMED if args.named == "all" else [] if args.named == "none" else args.named.split(",")
-    command = " ".join(["python bench/any_arm.py", *(sys.argv[1:] if argv is None else argv)])
-    header = {"date_machine": machine(), "load_start": load_average(), "code": code_version(),
-              "command": command}  # fmt: skip
-    print(f"any arm: {header['date_machine']}, load {header['load_start']}, {header['code']}")
-    start = time.perf_counter()
+    record = Run("any_arm")
+    print(f"any arm: {record.date}, load {record.load_start}, commit {record.commit[:10]}")
     with tempfile.TemporaryDirectory(prefix="any_arm_") as directory:
         jobs = [("named", n, None, directory, args.duration) for n in named]
         jobs += [
@@ -173,18 +172,11 @@ def main(argv: list[str] | None = None) -> int:
         for r in row["runs"]:
             if not r["ok"]:
                 print(f"  {row['arm']} {r['param_scale']:g}×: {r['cause']} [{_warned(row)}]")
-    record = header | {
-        "load_end": load_average(),
-        "wall_s": round(time.perf_counter() - start, 1),
-        "duration_s": args.duration,
-        "limits_px": {f"{k:g}": v for k, v in LIMITS.items()},
-        "summary": summary,
-        "rows": rows,
-    }
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(record, indent=1) + "\n")
-    print(f"wrote {out}")
+    record.write(
+        {"duration_s": args.duration, "limits_px": {f"{k:g}": v for k, v in LIMITS.items()},
+         "summary": summary, "rows": rows},
+        Path(args.data_dir),
+    )  # fmt: skip
     return 0
 
 
