@@ -105,8 +105,9 @@ def test_q0_at_a_limit_is_warned_with_the_joint(tmp_path, capsys):
 def test_unusable_description_is_refused(tmp_path, capsys, change, named):
     path = _ur5(tmp_path, **change)
     assert check_robot.main([str(path), "--no-picture"]) == 2
-    last = capsys.readouterr().out.strip().splitlines()[-1]
-    assert last.startswith("verdict: refused") and named in last and str(path) in last
+    *_, problem, verdict = capsys.readouterr().out.strip().splitlines()
+    assert problem.startswith(f"refused: description: {path}: ") and named in problem
+    assert verdict.startswith("verdict: refused (1); fix: correct what the message names")
     assert check_robot.start_warnings(path) == []  # the tools give their own error
 
 
@@ -115,3 +116,12 @@ def test_simulate_prints_the_warnings_at_start(tmp_path, capsys):
     simulate.main(["--robot", str(path), "--duration", "0.05"])
     err = capsys.readouterr().err
     assert "vtrack simulate: check-robot warning: hand_eye: the image is turned 180°" in err
+
+
+def test_a_gain_the_arm_cannot_take_is_refused_naming_the_config(tmp_path, capsys):
+    config = tmp_path / "controller.yaml"
+    config.write_text("K1: [1.0, 2.0]\n")  # 2 values for the UR5's 6 joints
+    assert check_robot.main(["ur5", "--config", str(config), "--no-picture"]) == 2
+    *_, problem, verdict = capsys.readouterr().out.strip().splitlines()
+    assert problem.startswith("refused: config: gain K1: expected 1 or 6 values, got 2")
+    assert verdict.startswith("verdict: refused (1); fix: give that gain one value or one per")

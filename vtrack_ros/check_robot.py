@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
+import yaml
 
 from vtrack_ros.core import jacobians as jac
 from vtrack_ros.core.controller import TrackingController
@@ -53,13 +54,13 @@ class Findings:
         return 2 if "refused" in levels else 1 if levels else 0
 
     def verdict(self) -> str:
+        """One line: ready, or refused / warnings with the fix of each problem (each once)."""
         if not self.problems:
             return "verdict: ready"
         refused = [p for p in self.problems if p.level == "refused"]
-        if refused:
-            return f"verdict: refused ({refused[0].joint}: {refused[0].what})"
-        fixes = dict.fromkeys(p.fix for p in self.problems)  # each once, in order
-        return f"verdict: warnings ({len(self.problems)}): " + "; ".join(fixes)
+        level, problems = ("refused", refused) if refused else ("warnings", self.problems)
+        fixes = "; ".join(dict.fromkeys(p.fix for p in problems))
+        return f"verdict: {level} ({len(problems)}); fix: {fixes}"
 
 
 def inspect(robot: str | Path, config: str | Path | None = None) -> Findings:
@@ -71,6 +72,11 @@ def inspect(robot: str | Path, config: str | Path | None = None) -> Findings:
     try:
         gains, sim = load_config(config)
         settings = replace(SimSettings(**sim), robot=str(robot))
+    except (ValueError, OSError, yaml.YAMLError) as exc:
+        fix = "correct the --config file, or leave --config out for config/controller.yaml"
+        out.problems.append(Problem("refused", "config", f"{config}: {exc}", fix))
+        return out
+    try:
         desc = load_description(robot, gains.nominal_depth)
         model = desc.robot_model()
         camera = desc.camera()
@@ -81,22 +87,22 @@ def inspect(robot: str | Path, config: str | Path | None = None) -> Findings:
             ControllerOptions(settings.controller_type, torque_limit=model.effort_limit),
             q_posture=desc.q0,
         )
-        report = analyse(controller, settings.control_period, settings.physics_period)
-    except (DescriptionError, GainError, ValueError, OSError) as exc:
-        key = "config" if isinstance(exc, GainError) else "description"
-        out.problems.append(Problem("refused", key, str(exc), _refusal_fix(exc)))
+        # no physics_period: the plants integrate the viscous friction implicitly, so their
+        # step is not bounded by it (the table gives the bound an explicit plant would have)
+        report = analyse(controller, settings.control_period)
+    except GainError as exc:
+        fix = "give that gain one value or one per joint in the --config file"
+        out.problems.append(Problem("refused", "config", str(exc), fix))
+        return out
+    except (DescriptionError, ValueError, OSError, np.linalg.LinAlgError) as exc:
+        fix = "correct what the message names in the description (README, Robots)"
+        out.problems.append(Problem("refused", "description", str(exc), fix))
         return out
     out.robot = desc
     _chain(out, desc, model)
     _joints(out, desc, model, controller, report)
     _camera(out, desc, model, camera, controller, settings.trajectory)
     return out
-
-
-def _refusal_fix(exc: BaseException) -> str:
-    if isinstance(exc, GainError):
-        return "correct that gain in the --config file"
-    return "correct the key, joint or link the message names (README, Robots)"
 
 
 def _chain(out: Findings, desc: RobotDescription, model) -> None:
@@ -128,8 +134,10 @@ def _joints(out: Findings, desc: RobotDescription, model, controller, report) ->
     h = report.period
     out.lines += [
         "",
-        f"  per joint at q0, control period {h:g} s (k_max: the largest stable velocity gain; "
-        "h·gain: the joint's per-period loop gain, stable below 2):",
+        f"  per joint at q0, control period {h:g} s (free: the inertia with the other joints "
+        "free; k_max: the largest stable velocity gain; h·gain: the joint's per-period loop "
+        "gain, stable below 2; physics step: the largest explicit step of its viscous "
+        "friction, for a plant that does not integrate it implicitly as vtrack's do):",
         "  " + f"{'joint':<22}" + "".join(f"{t:>{w}}" for t, _, w in COLUMNS),
         "  " + f"{'':<22}" + "".join(f"{u:>{w}}" for _, u, w in COLUMNS),
     ]
@@ -323,11 +331,12 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     found = inspect(args.robot, args.config)
-    print("\n".join(found.lines))
+    if found.lines:
+        print("\n".join(found.lines))
     if found.robot is not None and not args.no_picture:
         default = Path("runs") / "check-robot" / f"{found.robot.name}.png"
         print(f"picture: {picture(found, Path(args.picture or default))}")
-    if found.problems:
+    if found.problems and found.lines:
         print("")
     for problem in found.problems:
         print(problem.line())
