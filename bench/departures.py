@@ -34,7 +34,8 @@ import numpy as np
 from results import Run
 
 from vtrack_ros import simulate
-from vtrack_ros.analysis.metrics import DIVERGE_BOUND_PX, DIVERGE_END_PX
+from vtrack_ros.analysis.metrics import DIVERGE_END_PX
+from vtrack_ros.core.baselines import make_controller
 from vtrack_ros.core.controller import TrackingController
 from vtrack_ros.core.description import load_description
 from vtrack_ros.paths import config_path
@@ -158,7 +159,7 @@ def inertial_only(names: list[str]):
 
     def make(robot, camera, gains, options=None, phi0=None, **kw) -> TrackingController:
         phi0 = robot.phi if phi0 is None else np.asarray(phi0, dtype=float)
-        return TrackingController(robot, camera, gains, options, phi0=phi0 * keep, **kw)
+        return make_controller(robot, camera, gains, options, phi0=phi0 * keep, **kw)
 
     return make
 
@@ -223,7 +224,7 @@ def main(argv: list[str] | None = None) -> int:
         "robots": [load_description(rb).name for rb in args.robot],
         "duration_s": args.duration, "settle_s": args.duration / 2, "jobs": args.jobs,
         "code_changed_during_run": code_fingerprint() != code,
-        "diverge_bound_px": DIVERGE_BOUND_PX, "diverge_end_px": DIVERGE_END_PX,
+        "diverge_end_px": DIVERGE_END_PX,
         "stop_px": simulate.DIVERGED_PX,
         "prediction_s": {"config/controller.yaml": prediction(None),
                          "config/paper_as_printed.yaml": prediction(PRINTED)},

@@ -24,7 +24,7 @@ import pinocchio as pin
 import yaml
 
 from vtrack_ros.core import jacobians as jac
-from vtrack_ros.core.controller import TrackingController
+from vtrack_ros.core.baselines import make_controller
 from vtrack_ros.core.description import DescriptionError, RobotDescription, load_description
 from vtrack_ros.core.gains import ControllerOptions, GainError
 from vtrack_ros.core.stability import Problem, analyse
@@ -80,7 +80,7 @@ def inspect(robot: str | Path, config: str | Path | None = None) -> Findings:
         desc = load_description(robot, gains.nominal_depth)
         model = desc.robot_model()
         camera = desc.camera()
-        controller = TrackingController(
+        controller = make_controller(
             model,
             camera,
             gains,

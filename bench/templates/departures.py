@@ -38,9 +38,9 @@ def render(record: dict) -> str:
     p = d["prediction_s"]
     intro = (
         f"`vtrack simulate`'s closed loop (ROS-free), 4 cm 0.3 Hz circle, {d['duration_s']:g} s, "
-        f"errors over t ≥ {d['settle_s']:g} s. **diverged**: |Δy| above "
-        f"{d['diverge_bound_px']:g} px at some time or a mean above {d['diverge_end_px']:g} px "
-        f"over the last tenth of the run (`analysis/metrics.py`); 'at T s': stopped there "
+        f"errors over t ≥ {d['settle_s']:g} s. **diverged**: a non-finite value or a mean |Δy| "
+        f"above {d['diverge_end_px']:g} px over the last tenth of the run "
+        f"(`analysis/metrics.py`); 'at T s': stopped there "
         f"(|Δy| > {d['stop_px']:g} px or the target behind the camera)."
     )
     if d["code_changed_during_run"]:
