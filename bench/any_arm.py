@@ -37,7 +37,7 @@ sys.path.insert(0, str(ROOT / "test"))  # the arm generator of the test suite
 from arm_factory import generate_arm, write_arm  # noqa: E402
 
 from vtrack_ros.check_robot import inspect  # noqa: E402
-from vtrack_ros.core.description import robots_dir  # noqa: E402
+from vtrack_ros.core.description import load_description, robots_dir  # noqa: E402
 from vtrack_ros.simulate import SimSettings, load_config, run  # noqa: E402
 
 NAMED = ("ur3", "ur5", "ur10", "panda", "kinova", "xarm7", "z1", "so101", "tiago_arm",
@@ -83,8 +83,42 @@ def _run(path: str, scale: float, duration: float) -> dict:
         cause = f"diverged at t = {t_end:.2f} s" + ("" if finite else ", plant state not finite")
     elif s["image_error_rms_px"] is None or s["image_error_rms_px"] > LIMITS[scale]:
         cause = f"RMS {s['image_error_rms_px']:.3f} px > {LIMITS[scale]:g} px"
+    if cause is not None:
+        cause = ", ".join([cause, *_symptoms(result, load_description(path))])
     row.update(ok=cause is None, cause=cause)
     return row
+
+
+def _symptoms(result, robot) -> list[str]:
+    """What a failed run shows: torque at its limits, a torque that reverses every period
+    (a sampled loop beyond its range), over the last two quarters an error still falling
+    (slow adaptation), else a standing offset or an oscillation; joints beyond their limits."""
+    out = []
+    tau, names = result.tau, robot.joints
+    if len(tau) < 4:
+        return out
+    effort = robot.robot_model().effort_limit
+    saturated = float(np.mean(np.any(np.abs(tau) >= 0.999 * effort, axis=1)))
+    if saturated > 0.05:
+        out.append(f"torque at its limit in {saturated:.0%} of the periods")
+    reversals = np.mean(tau[1:] * tau[:-1] < 0, axis=0)  # (n,) share of sign changes
+    j = int(np.argmax(reversals))
+    if reversals[j] > 0.3:
+        out.append(f"{names[j]}'s torque reverses in {reversals[j]:.0%} of the periods")
+    e = np.linalg.norm(result.dy, axis=1)
+    quarter = len(e) // 4
+    late, last = e[-2 * quarter : -quarter].mean(), e[-quarter:].mean()
+    offset = float(np.linalg.norm(result.dy[-quarter:].mean(axis=0)))
+    if last < 0.8 * late:
+        out.append(f"still converging (mean error {late:.3g} then {last:.3g} px)")
+    elif offset > 0.5 * last:
+        out.append(f"a standing offset of {offset:.3g} px")
+    else:
+        out.append(f"an oscillation about y_d (mean error {last:.3g} px, offset {offset:.2g} px)")
+    excess = result.summary["joint_limit_excess_rad"]
+    if excess:
+        out.append("beyond the limits: " + ", ".join(f"{k} {v:.2g} rad" for k, v in excess.items()))
+    return out
 
 
 def _arm(job: tuple[str, str, int | None, str, float]) -> dict:
