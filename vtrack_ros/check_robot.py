@@ -320,7 +320,12 @@ def start_warnings(robot: str | Path, config: str | Path | None = None) -> list[
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="vtrack check-robot", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(
+        prog="vtrack check-robot",
+        description="What the tools make of a robot description: the chain and joint order, "
+        "the model and gains per joint, the sampled loops, the camera and the target at q0, a "
+        "picture; a verdict (exit 0 ready, 1 warnings, 2 refused) with the fix of each problem.",
+    )
     p.add_argument("robot", help="NAME (config/robots/) or FILE.yaml")
     p.add_argument("--config", default=None, help="YAML (default: config/controller.yaml)")
     p.add_argument("--picture", default=None, help="PNG path (default: runs/check-robot/NAME.png)")
