@@ -2,15 +2,15 @@
 
 Loads the description as every tool does (:func:`~vtrack_ros.core.description.load_description`)
 and the controller as `vtrack simulate` builds it (the gains of ``--config``, default
-config/controller.yaml, derived at q0), then prints the chain and its joint order, per joint
-the model's damping, armature and limits and the gains, the joint-limit margins at q0, the
-singular values of the image Jacobian D̂/ẑ at q0 (px/rad, for the default target), where the
-camera looks, where the default target lands (base frame and image) and whether the image is
-upright; writes a picture of the arm at q0 with the camera's view cone and the target's path;
-ends with one verdict line: ready (exit 0), warnings (exit 1) or refused (exit 2), each
-problem with its fix. :func:`start_warnings` gives the warnings for `vtrack simulate` and
-`vtrack demo` to print at start.
-"""
+config/controller.yaml, derived at q0 for the control period), then prints the chain and its
+joint order; per joint the margin of q0 to the limits, the inertia (with armature), damping,
+armature, the gains and the sampled loop's bounds (:func:`~vtrack_ros.core.stability.analyse`);
+the singular values of the image Jacobian D̂/ẑ at q0 (px/rad, for the default target), where
+the camera looks, where the default target lands (base frame and image) and whether the image
+is upright; writes a picture of the arm at q0 with the camera's view cone and the target's
+path; ends with one verdict line: ready (exit 0), warnings (exit 1) or refused (exit 2), with
+the fix of each problem. :func:`start_warnings` gives the warnings for `vtrack simulate` and
+`vtrack demo` to print at start."""
 
 from __future__ import annotations
 
