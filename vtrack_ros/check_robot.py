@@ -48,17 +48,20 @@ class Findings:
     path: np.ndarray | None = None  # (N, 3) the default target's path [m]
     corners: np.ndarray | None = None  # (4, 3) image corners at the nominal depth, base frame
 
+    def _of(self, level: str) -> list[Problem]:
+        return [p for p in self.problems if p.level == level]
+
     @property
     def exit_code(self) -> int:
-        levels = {p.level for p in self.problems}
-        return 2 if "refused" in levels else 1 if levels else 0
+        """2 refused, 1 warnings, 0 ready (problems of another level, notes, do not count)."""
+        return 2 if self._of("refused") else 1 if self._of("warning") else 0
 
     def verdict(self) -> str:
         """One line: ready, or refused / warnings with the fix of each problem (each once)."""
-        if not self.problems:
+        refused, warnings = self._of("refused"), self._of("warning")
+        if not refused and not warnings:
             return "verdict: ready"
-        refused = [p for p in self.problems if p.level == "refused"]
-        level, problems = ("refused", refused) if refused else ("warnings", self.problems)
+        level, problems = ("refused", refused) if refused else ("warnings", warnings)
         fixes = "; ".join(dict.fromkeys(p.fix for p in problems))
         return f"verdict: {level} ({len(problems)}); fix: {fixes}"
 
