@@ -8,7 +8,7 @@ shipped config/controller.yaml, the default 4 cm, 0.3 Hz circle at 0.45 m along 
 axis at q0, for ``--duration`` s: once with the exact model and once with every dynamic
 parameter of the controller's model × 0.5 (``--param-scale 0.5``); the RMS image error over
 the second half. An arm passes with ≤ 1 px exact and ≤ 2 px at 0.5×. The named arms are the
-robot descriptions of config/robots/ (the URDFs of example-robot-data as installed); the
+robot descriptions of config/robots/ whose URDF is example-robot-data's, as installed; the
 generated ones come from test/arm_factory.py (seeds ``--seeds``). A run that fails is listed
 with its cause (an error, a divergence and when, a plant state that is not finite, or the RMS)
 and what `vtrack check-robot` said of the arm before any run (its problems, in the JSON).
@@ -30,6 +30,7 @@ from multiprocessing import Pool
 from pathlib import Path
 
 import numpy as np
+import yaml
 from results import DATA, Run
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -37,12 +38,21 @@ sys.path.insert(0, str(ROOT / "test"))  # the arm generator of the test suite
 from arm_factory import generate_arm, write_arm  # noqa: E402
 
 from vtrack_ros.check_robot import inspect  # noqa: E402
-from vtrack_ros.core.description import load_description, robots_dir  # noqa: E402
+from vtrack_ros.core.description import load_description, robots_dir, shipped_robots  # noqa: E402
 from vtrack_ros.simulate import SimSettings, load_config, run  # noqa: E402
 
-NAMED = ("ur3", "ur5", "ur10", "panda", "kinova", "xarm7", "z1", "so101", "tiago_arm",
-         "baxter_left", "baxter_right")  # fmt: skip
 LIMITS = {1.0: 1.0, 0.5: 2.0}  # param_scale -> RMS [px] a run must stay within
+
+
+def named_arms() -> list[str]:
+    """The robots of config/robots/ whose URDF is example-robot-data's, as installed."""
+    return [
+        name
+        for name in shipped_robots()
+        if str(
+            yaml.safe_load((robots_dir() / f"{name}.yaml").read_text()).get("urdf", "")
+        ).startswith("package://example-robot-data/")
+    ]
 
 
 def _seeds(text: str) -> list[int]:
@@ -174,7 +184,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--duration", type=float, default=20.0, help="s")
     p.add_argument("--data-dir", default=str(DATA), help="where any_arm.json goes")
     args = p.parse_args(argv)
-    named = NAMED if args.named == "all" else [] if args.named == "none" else args.named.split(",")
+    named = {"all": named_arms(), "none": []}.get(args.named) or args.named.split(",")
     record = Run("any_arm")
     print(f"any arm: {record.date}, load {record.load_start}, commit {record.commit[:10]}")
     with tempfile.TemporaryDirectory(prefix="any_arm_") as directory:
