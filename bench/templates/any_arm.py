@@ -59,18 +59,20 @@ def render(record: dict) -> str:
     families: dict[str, list[dict]] = {}
     for row in generated:
         families.setdefault(row["family"], []).append(row)
-    out += ["", "| generated family | arms | pass exact | pass 0.5× |", "|---|---|---|---|"]
+    if families:
+        out += ["", "| generated family | arms | pass exact | pass 0.5× |", "|---|---|---|---|"]
     for family, rows in families.items():
         ok = [sum(bool(_run(r, k) and _run(r, k)["ok"]) for r in rows) for k in (1.0, 0.5)]
         out.append(f"| {family} | {len(rows)} | {ok[0]} | {ok[1]} |")
-    failed = [(r, x) for r in generated for x in r["runs"] if not x["ok"]]
+    failed = [(r, x) for r in named + generated for x in r["runs"] if not x["ok"]]
     if failed:
-        out += ["", "Generated arms that fail:", "",
+        out += ["", "Runs that fail:", "",
                 "| arm | family, joints | parameters | cause | check-robot before the run |",
                 "|---|---|---|---|---|"]  # fmt: skip
         for row, run in failed:
+            family = f"{row['family']}, {row['joints']}" if "family" in row else row["joints"]
             out.append(
-                f"| {row['arm']} | {row['family']}, {row['joints']} | {run['param_scale']:g}× | "
-                f"{run['cause']} | {_said(row)} |"
+                f"| {row['arm']} | {family} | {run['param_scale']:g}× | {run['cause']} | "
+                f"{_said(row)} |"
             )
     return "\n".join(out)
