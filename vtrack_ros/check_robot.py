@@ -2,15 +2,15 @@
 
 Loads the description as every tool does (:func:`~vtrack_ros.core.description.load_description`)
 and the controller as `vtrack simulate` builds it (the gains of ``--config``, default
-config/controller.yaml, derived at q0), then prints the chain and its joint order, per joint
-the model's damping, armature and limits and the gains, the joint-limit margins at q0, the
-singular values of the image Jacobian D̂/ẑ at q0 (px/rad, for the default target), where the
-camera looks, where the default target lands (base frame and image) and whether the image is
-upright; writes a picture of the arm at q0 with the camera's view cone and the target's path;
-ends with one verdict line: ready (exit 0), warnings (exit 1) or refused (exit 2), each
-problem with its fix. :func:`start_warnings` gives the warnings for `vtrack simulate` and
-`vtrack demo` to print at start.
-"""
+config/controller.yaml, derived at q0 for the control period), then prints the chain and its
+joint order; per joint the margin of q0 to the limits, the inertia (with armature), damping,
+armature, the gains and the sampled loop's bounds (:func:`~vtrack_ros.core.stability.analyse`);
+the singular values of the image Jacobian D̂/ẑ at q0 (px/rad, for the default target), where
+the camera looks, where the default target lands (base frame and image) and whether the image
+is upright; writes a picture of the arm at q0 with the camera's view cone and the target's
+path; ends with one verdict line: ready (exit 0), warnings (exit 1) or refused (exit 2), with
+the fix of each problem. :func:`start_warnings` gives the warnings for `vtrack simulate` and
+`vtrack demo` to print at start."""
 
 from __future__ import annotations
 
@@ -21,29 +21,19 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
+import yaml
 
 from vtrack_ros.core import jacobians as jac
-from vtrack_ros.core.controller import TrackingController, initial_x_hat
+from vtrack_ros.core.baselines import make_controller
 from vtrack_ros.core.description import DescriptionError, RobotDescription, load_description
 from vtrack_ros.core.gains import ControllerOptions, GainError
+from vtrack_ros.core.stability import Problem, analyse
 from vtrack_ros.core.trajectories import TrajectorySpec, make_trajectory
 
 LIMIT_MARGIN = 0.1  # rad: a q0 closer to a limit leaves the target's motion no room
 SINGULAR_RATIO = 0.05  # σ_min/σ_max of D̂/ẑ below this: near a singular pose at q0
 UPRIGHT_DEG = 30.0  # image "down" within this of the world's down counts as upright
 CLEARANCE = 0.05  # m: the target's path closer than this to a link is inside the arm
-
-
-@dataclass(frozen=True)
-class Problem:
-    """One finding that is not right: ``level`` "warning" or "refused", and what to do."""
-
-    level: str
-    text: str
-    fix: str
-
-    def line(self) -> str:
-        return f"{self.level}: {self.text}; fix: {self.fix}"
 
 
 @dataclass
@@ -58,20 +48,22 @@ class Findings:
     path: np.ndarray | None = None  # (N, 3) the default target's path [m]
     corners: np.ndarray | None = None  # (4, 3) image corners at the nominal depth, base frame
 
+    def _of(self, level: str) -> list[Problem]:
+        return [p for p in self.problems if p.level == level]
+
     @property
     def exit_code(self) -> int:
-        levels = {p.level for p in self.problems}
-        return 2 if "refused" in levels else 1 if levels else 0
+        """2 refused, 1 warnings, 0 ready (problems of another level, notes, do not count)."""
+        return 2 if self._of("refused") else 1 if self._of("warning") else 0
 
     def verdict(self) -> str:
-        if not self.problems:
+        """One line: ready, or refused / warnings with the fix of each problem (each once)."""
+        refused, warnings = self._of("refused"), self._of("warning")
+        if not refused and not warnings:
             return "verdict: ready"
-        refused = [p for p in self.problems if p.level == "refused"]
-        if refused:
-            return f"verdict: refused ({refused[0].text})"
-        return f"verdict: warnings ({len(self.problems)}): " + "; ".join(
-            p.fix for p in self.problems
-        )
+        level, problems = ("refused", refused) if refused else ("warnings", warnings)
+        fixes = "; ".join(dict.fromkeys(p.fix for p in problems))
+        return f"verdict: {level} ({len(problems)}); fix: {fixes}"
 
 
 def inspect(robot: str | Path, config: str | Path | None = None) -> Findings:
@@ -83,30 +75,37 @@ def inspect(robot: str | Path, config: str | Path | None = None) -> Findings:
     try:
         gains, sim = load_config(config)
         settings = replace(SimSettings(**sim), robot=str(robot))
+    except (ValueError, OSError, yaml.YAMLError) as exc:
+        fix = "correct the --config file, or leave --config out for config/controller.yaml"
+        out.problems.append(Problem("refused", "config", f"{config}: {exc}", fix))
+        return out
+    try:
         desc = load_description(robot, gains.nominal_depth)
         model = desc.robot_model()
         camera = desc.camera()
-        controller = TrackingController(
+        controller = make_controller(
             model,
             camera,
             gains,
             ControllerOptions(settings.controller_type, torque_limit=model.effort_limit),
             q_posture=desc.q0,
         )
-    except (DescriptionError, GainError, ValueError, OSError) as exc:
-        out.problems.append(Problem("refused", str(exc), _refusal_fix(exc)))
+        # no physics_period: the plants integrate the viscous friction implicitly, so their
+        # step is not bounded by it (the table gives the bound an explicit plant would have)
+        report = analyse(controller, settings.control_period)
+    except GainError as exc:
+        fix = "give that gain one value or one per joint in the --config file"
+        out.problems.append(Problem("refused", "config", str(exc), fix))
+        return out
+    except (DescriptionError, ValueError, OSError, np.linalg.LinAlgError) as exc:
+        fix = "correct what the message names in the description (README, Robots)"
+        out.problems.append(Problem("refused", "description", str(exc), fix))
         return out
     out.robot = desc
     _chain(out, desc, model)
-    _joints(out, desc, model, controller)
+    _joints(out, desc, model, controller, report)
     _camera(out, desc, model, camera, controller, settings.trajectory)
     return out
-
-
-def _refusal_fix(exc: BaseException) -> str:
-    if isinstance(exc, GainError):
-        return "correct that gain in the --config file"
-    return "correct the key, joint or link the message names (README, Robots)"
 
 
 def _chain(out: Findings, desc: RobotDescription, model) -> None:
@@ -122,46 +121,55 @@ def _chain(out: Findings, desc: RobotDescription, model) -> None:
         out.lines.append(f"  locked (held at these positions, rad or m): {locked}")
 
 
-def _joints(out: Findings, desc: RobotDescription, model, controller) -> None:
-    """Per joint: q0, limits and their margins, damping, armature, effort; the gains."""
-    pm = model.model
-    lower, upper = pm.lowerPositionLimit, pm.upperPositionLimit
-    K1 = np.diag(controller.K1)
-    T_e, J = model.kinematics(desc.q0)  # the image term at y_d, as the gains are derived
-    y_d, camera = controller.y_d, controller.camera
-    D = jac.D_matrix(
-        camera, T_e, J, y_d, initial_x_hat(camera, T_e, y_d, controller.gains.nominal_depth)
-    )
-    K_img = np.diag(D.T @ controller.K2 @ D)
+COLUMNS = (  # (title, unit, width) of the per-joint table
+    ("q0", "rad", 8), ("margin", "rad", 8), ("inertia", "kg m²", 9), ("free", "kg m²", 9),
+    ("damping", "N m s", 9), ("armature", "kg m²", 9), ("K1", "N m s", 9), ("DᵀK2D", "N m s", 9),
+    ("k_max", "N m s", 9), ("h·gain", "", 8), ("physics", "step s", 8),
+)  # fmt: skip
+
+
+def _joints(out: Findings, desc: RobotDescription, model, controller, report) -> None:
+    """Per joint (:func:`~vtrack_ros.core.stability.analyse` at the control period): q0 and
+    its margin to the limits, the inertia H_ii (with armature) and the free one 1/(H⁻¹)_ii,
+    damping, armature, the gains K1 and D̂ᵀK2D̂ (diagonals), the largest stable velocity gain,
+    the joint's per-period loop gain and the stable explicit physics step; then the loops."""
+    lower, upper = model.model.lowerPositionLimit, model.model.upperPositionLimit
+    h = report.period
     out.lines += [
         "",
-        f"  {'joint':<22}{'q0':>8}{'margin':>8}{'damping':>9}{'armature':>10}{'effort':>9}"
-        f"{'K1':>10}{'DᵀK2D':>10}",
-        f"  {'':<22}{'rad':>8}{'rad':>8}{'N m s':>9}{'kg m²':>10}{'N m':>9}"
-        f"{'N m s':>10}{'N m s':>10}",
+        f"  per joint at q0, control period {h:g} s (free: the inertia with the other joints "
+        "free; k_max: the largest stable velocity gain; h·gain: the joint's per-period loop "
+        "gain, stable below 2; physics step: the largest explicit step of its viscous "
+        "friction, for a plant that does not integrate it implicitly as vtrack's do):",
+        "  " + f"{'joint':<22}" + "".join(f"{t:>{w}}" for t, _, w in COLUMNS),
+        "  " + f"{'':<22}" + "".join(f"{u:>{w}}" for _, u, w in COLUMNS),
     ]
-    for i, j in enumerate(desc.joints):
+    for i, (j, js) in enumerate(zip(desc.joints, report.joints, strict=True)):
         margin = min(desc.q0[i] - lower[i], upper[i] - desc.q0[i])
-        out.lines.append(
-            f"  {j:<22}{desc.q0[i]:>8.3f}{margin:>8.3f}{model.friction[i]:>9.3g}"
-            f"{pm.armature[i]:>10.3g}{model.effort_limit[i]:>9.3g}{K1[i]:>10.3g}{K_img[i]:>10.3g}"
-        )
+        values = (desc.q0[i], margin, js.inertia, js.free_inertia, js.damping, js.armature,
+                  js.K1, js.image, js.gain_limit, js.loop_gain, js.physics_step)  # fmt: skip
+        cells = [f"{desc.q0[i]:>8.3f}", f"{margin:>8.3f}"]
+        cells += [f"{v:>{w}.3g}" for v, (_, _, w) in zip(values[2:], COLUMNS[2:], strict=True)]
+        out.lines.append(f"  {j:<22}" + "".join(cells))
         if margin < LIMIT_MARGIN:
-            out.problems.append(
-                Problem(
-                    "warning",
-                    f"q0: {j} = {desc.q0[i]:g} is {margin:.3f} rad from its limit "
-                    f"[{lower[i]:g}, {upper[i]:g}]",
-                    f"move q0's {j} at least {LIMIT_MARGIN:g} rad inside its limits",
-                )
-            )
+            out.problems.append(Problem(
+                "warning", j, f"q0 = {desc.q0[i]:g} is {margin:.3f} rad from its limit "
+                f"[{lower[i]:g}, {upper[i]:g}]",
+                f"move q0's {j} at least {LIMIT_MARGIN:g} rad inside its limits",
+            ))  # fmt: skip
     g = controller.gains
     source = "from the model at q0" if g.from_model("K1") else "explicit"
     K2 = ", ".join(f"{v:.3g}" for v in np.diag(controller.K2))
-    out.lines.append(
-        f"  K1 {source}; K2 diag ({K2}) N m/(px² m) s; adaptation K5⁻¹ = {g.adapt_gain:g} "
-        f"scale² / {controller.inertia_scale:.3g} kg m² (mean joint inertia)"
-    )
+    modes = report.mode_loop_gains
+    loops = ", ".join(f"{k} {v:.2g}" for k, v in report.loops.items())
+    out.lines += [
+        f"  K1, K2 {source}: K2 diag ({K2}) N m/(px² m) s; adaptation K5⁻¹ = {g.adapt_gain:g} "
+        f"scale² / {controller.inertia_scale:.3g} kg m² (mean joint inertia)",
+        f"  per-period loop gains: the modes of h·H⁻¹(K1 + D̂ᵀK2D̂) {modes[0]:.2g} to "
+        f"{modes[-1]:.2g} (reverse above 1, diverge above 2), the adaptation "
+        f"{report.adaptation_loop:.2g}, {loops}",
+    ]
+    out.problems += report.problems
 
 
 def _camera(out: Findings, desc, model, camera, controller, spec: TrajectorySpec) -> None:
@@ -188,7 +196,8 @@ def _camera(out: Findings, desc, model, camera, controller, spec: TrajectorySpec
         out.problems.append(
             Problem(
                 "warning",
-                f"q0 is near a singular pose: the image Jacobian's singular values are "
+                "q0",
+                f"near a singular pose: the image Jacobian's singular values are "
                 f"{sigma[0]:.0f} and {sigma[-1]:.0f} px/rad",
                 "choose a q0 with the elbow and the wrist bent (no two joint axes in line)",
             )
@@ -213,6 +222,7 @@ def _camera(out: Findings, desc, model, camera, controller, spec: TrajectorySpec
         out.problems.append(
             Problem(
                 "warning",
+                "q0",
                 f"the target's path passes {clear:.3f} m from a link of the arm at q0",
                 "choose a q0 that looks away from the arm, or a target_center in front of it",
             )
@@ -233,6 +243,7 @@ def _upright(out: Findings, T_c: np.ndarray) -> None:
     out.problems.append(
         Problem(
             "warning",
+            "hand_eye",
             f"the image is turned {roll}° from upright at q0",
             f"turn hand_eye's rotation {-roll}° about its optical z axis "
             f"(R · Rz({-roll}°)), or choose a q0 whose last joint turns it",
@@ -312,7 +323,12 @@ def start_warnings(robot: str | Path, config: str | Path | None = None) -> list[
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="vtrack check-robot", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(
+        prog="vtrack check-robot",
+        description="What the tools make of a robot description: the chain and joint order, "
+        "the model and gains per joint, the sampled loops, the camera and the target at q0, a "
+        "picture; a verdict (exit 0 ready, 1 warnings, 2 refused) with the fix of each problem.",
+    )
     p.add_argument("robot", help="NAME (config/robots/) or FILE.yaml")
     p.add_argument("--config", default=None, help="YAML (default: config/controller.yaml)")
     p.add_argument("--picture", default=None, help="PNG path (default: runs/check-robot/NAME.png)")
@@ -323,11 +339,12 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     found = inspect(args.robot, args.config)
-    print("\n".join(found.lines))
+    if found.lines:
+        print("\n".join(found.lines))
     if found.robot is not None and not args.no_picture:
         default = Path("runs") / "check-robot" / f"{found.robot.name}.png"
         print(f"picture: {picture(found, Path(args.picture or default))}")
-    if found.problems:
+    if found.problems and found.lines:
         print("")
     for problem in found.problems:
         print(problem.line())
