@@ -97,18 +97,18 @@ def _pinocchio_model(xml: str) -> tuple[pin.Model, dict[str, str], dict[str, str
     except ET.ParseError as exc:
         raise ModelError(f"cannot parse URDF: {exc}", key="urdf") from None
     links = {link.get("name") for link in root.findall("link")}
-    alias = {f"{j.get('name')}{ALIAS}": j.get("name") for j in root.iter("joint")}
-    alias = {k: v for k, v in alias.items() if v in links}
+    joints = root.findall("joint")
+    alias = {j.get("name") + ALIAS: j.get("name") for j in joints if j.get("name") in links}
     continuous, mimic = [], {}
-    for joint in root.findall("joint"):
-        if joint.get("name") in links:
-            joint.set("name", joint.get("name") + ALIAS)
-        if joint.find("mimic") is not None:
-            mimic[alias.get(joint.get("name"), joint.get("name"))] = joint.find("mimic").get(
-                "joint"
-            )
-            if joint.find("mimic").get("joint") in links:
-                joint.find("mimic").set("joint", joint.find("mimic").get("joint") + ALIAS)
+    for joint in joints:
+        name = joint.get("name")
+        if name in links:
+            joint.set("name", name + ALIAS)
+        follows = joint.find("mimic")
+        if follows is not None:
+            mimic[name] = leader = follows.get("joint")
+            if leader in links:
+                follows.set("joint", leader + ALIAS)
         if joint.get("type") == "continuous":
             joint.set("type", "revolute")
             limit = joint.find("limit")
