@@ -22,6 +22,7 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", [f for f in glob("config/*") if "." in f]),
         (f"share/{PACKAGE}/config/trajectories", glob("config/trajectories/*.csv")),
+        (f"share/{PACKAGE}/config/robots", glob("config/robots/*.yaml")),
         (f"share/{PACKAGE}/launch", glob("launch/*.py")),
     ],
     install_requires=["numpy", "pyyaml", "setuptools"],

@@ -112,6 +112,25 @@ def test_installed_package_finds_its_share_directory(install: Path, tmp_path: Pa
     assert Path(config) == install / "share" / PACKAGE / "config" / "sim.yaml"
 
 
+def test_installed_package_loads_every_shipped_robot(install: Path, tmp_path: Path) -> None:
+    """``vtrack demo --robot NAME`` from an install: config/robots/ is there and each loads."""
+    code = (
+        "from vtrack_ros.core.description import load_description, shipped_robots\n"
+        "for name in shipped_robots(): print(name, load_description(name).urdf_path.name)"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=tmp_path,
+        env=installed_env(install),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 0, done.stderr
+    shipped = sorted(p.stem for p in (ROOT / "config" / "robots").glob("*.yaml"))
+    assert [line.split()[0] for line in done.stdout.splitlines()] == shipped
+
+
 @pytest.mark.timeout(60)
 def test_installed_node_starts_and_checks_its_parameters(install: Path, tmp_path: Path) -> None:
     """``ros2 run vtrack_ros vision`` with a bad parameter: the node runs and names it."""
