@@ -12,8 +12,8 @@ def span(values: list[float | None], digits: int = 2) -> str:
     vals = [v for v in values if v is not None]
     if not vals:
         return "—"
-    lo, hi = min(vals), max(vals)
-    return f"{lo:.{digits}f}" if lo == hi else f"{lo:.{digits}f}–{hi:.{digits}f}"
+    lo, hi = (f"{v:.{digits}f}" for v in (min(vals), max(vals)))
+    return lo if lo == hi else f"{lo}–{hi}"  # equal as printed: one figure
 
 
 def key(r: dict) -> tuple:
