@@ -97,9 +97,7 @@ def test_camera_info_size() -> None:
 
 stamps = st.tuples(st.integers(-(2**31), 2**31 - 1), st.integers(0, 2**32 - 1))
 # ROS strings: UTF-8 without NUL (a lone surrogate has no UTF-8 form)
-names = st.text(
-    st.characters(exclude_characters="\x00", exclude_categories=("Cs",)), max_size=12
-)
+names = st.text(st.characters(exclude_characters="\x00", exclude_categories=("Cs",)), max_size=12)
 floats = st.floats(allow_nan=False)
 vectors = st.lists(floats, max_size=7)
 
