@@ -38,7 +38,7 @@ from vtrack_ros.core import jacobians as jac
 from vtrack_ros.core import marker
 from vtrack_ros.core.camera import Camera
 from vtrack_ros.core.controller import StepResult, TrackingController, initial_x_hat
-from vtrack_ros.core.gains import ControllerOptions, Gains, model_gains
+from vtrack_ros.core.gains import ControllerOptions, Gains, effective_inertia, model_gains
 from vtrack_ros.core.robot import RobotModel
 
 
@@ -57,7 +57,7 @@ DEPTH_GAIN = 5.0  # 1/s: rate of the observer's depth term along the rays (the d
 
 
 def image_gain(D: np.ndarray, H_floor: np.ndarray, image_bandwidth: float) -> np.ndarray:
-    """K2 = k I (2N, 2N) for a stacked D̂ (2N, n) with 2N > n, H̃ (n, n) the floored inertia at
+    """K2 = k I (2N, 2N) for a stacked D̂ (2N, n) with 2N > n, H̃ (n, n) the effective inertia at
     the posture: D̂ H̃⁻¹ D̂ᵀ is singular there, so the one-point image_bandwidth · (D̂ H̃⁻¹ D̂ᵀ)⁻¹
     of :func:`~vtrack_ros.core.gains.model_gains` does not exist. k = image_bandwidth /
     λ_max(H̃⁻¹ D̂ᵀ D̂): the joint gain D̂ᵀ K2 D̂ gives no joint direction a rate above
@@ -110,8 +110,9 @@ class MultiPointController(TrackingController):
         self.K4 = np.tile(self.K4, self.n_points)
 
     def _resolve_gains(self) -> None:
-        """K1 (n, n), the adaptation's scale: the one-point class's (they do not depend on D̂;
-        it is given the first point so that its one-point D̂ is defined); K2 (2N, 2N) by
+        """K1 (n, n), the adaptation's scale and its step bound: the one-point class's, given
+        the first point so that its one-point D̂ is defined (K1 does not depend on D̂; the
+        bound from K1 + D̂ᵀK2D̂ sees that point's image term only); K2 (2N, 2N) by
         :func:`image_gain` at q_posture (the points on the rays through y_d at the nominal
         depth), or an explicit K2 per point. For N = 1 all of it is the one-point class's."""
         y_d, self.y_d = self.y_d, self.y_d[:2]
@@ -126,13 +127,13 @@ class MultiPointController(TrackingController):
             self.K2 = np.kron(np.eye(self.n_points), self.K2)  # the explicit 2 × 2 per point
             return
         D = self._posture_D()
-        if D.shape[0] <= self.n:  # K1 and K2 of the stacked D̂ in one call, as for one point
-            H = self.robot.mass_matrix(self.q_posture)
-            self.K2 = model_gains(H, D, g.bandwidth, g.image_bandwidth, g.inertia_floor)[1]
+        H = self.robot.mass_matrix(self.q_posture)
+        if D.shape[0] <= self.n:  # K2 of the stacked D̂, as for one point
+            args = (g.bandwidth, g.image_bandwidth, g.inertia_floor, self.period)
+            self.K2 = model_gains(H, D, *args)[1]
         else:
-            H_floor = model_gains(self.robot.mass_matrix(self.q_posture), D[:2], 1.0, 1.0,
-                                  g.inertia_floor)[0]  # fmt: skip
-            self.K2 = image_gain(D, H_floor, g.image_bandwidth)
+            H_eff = effective_inertia(H, g.inertia_floor, g.bandwidth, self.period)
+            self.K2 = image_gain(D, H_eff, g.image_bandwidth)
 
     def _posture_D(self) -> np.ndarray:
         """D̂ (2N, n) at q_posture for the points on the rays through y_d at the nominal depth."""
