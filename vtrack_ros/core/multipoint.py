@@ -56,14 +56,14 @@ def stacked_D(
 DEPTH_GAIN = 5.0  # 1/s: rate of the observer's depth term along the rays (the default K4's)
 
 
-def image_gain(D: np.ndarray, H_floor: np.ndarray, image_bandwidth: float) -> np.ndarray:
+def image_gain(D: np.ndarray, H_eff: np.ndarray, image_bandwidth: float) -> np.ndarray:
     """K2 = k I (2N, 2N) for a stacked D̂ (2N, n) with 2N > n, H̃ (n, n) the effective inertia at
     the posture: D̂ H̃⁻¹ D̂ᵀ is singular there, so the one-point image_bandwidth · (D̂ H̃⁻¹ D̂ᵀ)⁻¹
     of :func:`~vtrack_ros.core.gains.model_gains` does not exist. k = image_bandwidth /
     λ_max(H̃⁻¹ D̂ᵀ D̂): the joint gain D̂ᵀ K2 D̂ gives no joint direction a rate above
     image_bandwidth, and an isotropic K2 commutes with the projector D̂ D̂⁺, which keeps V̇ ≤ 0
     in the least-squares case (docs/multipoint.md)."""
-    rate = np.linalg.eigvals(np.linalg.solve(H_floor, D.T @ D)).real.max()
+    rate = np.linalg.eigvals(np.linalg.solve(H_eff, D.T @ D)).real.max()
     return (image_bandwidth / rate) * np.eye(D.shape[0])
 
 
