@@ -242,3 +242,15 @@ def test_the_active_set_method_finds_the_exhaustive_searchs_multipliers():
             continue
         # the point (Gᵀμ) is unique even where μ is not (dependent rows)
         np.testing.assert_allclose(G.T @ fast, G.T @ slow, atol=1e-9)  # measured <= 4.4e-16
+
+
+def test_new_gains_at_run_time_keep_the_adaptation(robot):
+    """set_gains on a controller whose posture is known (a parameter changed while it runs)
+    derives K5⁻¹ again: the same gains give the same K5⁻¹, a doubled γ twice it."""
+    ctrl = TrackingController(robot, Camera.paper(), Gains(), q_posture=np.zeros(robot.n))
+    before = ctrl.Gamma.copy()
+    assert np.all(before > 0)
+    ctrl.set_gains(Gains())
+    np.testing.assert_array_equal(ctrl.Gamma, before)
+    ctrl.set_gains(Gains(adapt_gain=2 * Gains().adapt_gain))
+    np.testing.assert_allclose(ctrl.Gamma, 2 * before, rtol=1e-15)

@@ -179,9 +179,9 @@ class TrackingController:
         self.K3, self.K4 = g.vec("K3", self.n), g.vec("K4", 2)
         self.K1: np.ndarray | None = None  # (n, n) once the posture is known
         self.K2: np.ndarray | None = None  # (2, 2)
+        self.Gamma = np.zeros_like(self.scales)  # K5⁻¹ (n_phi,), once the posture is known
         if self.q_posture is not None:
             self._resolve_gains()
-        self.Gamma = np.zeros_like(self.scales)  # K5⁻¹ (n_phi,), once the posture is known
 
     def set_posture(self, q_posture: np.ndarray, period: float | None = None) -> None:
         """Set q_posture (n,) and derive the model gains there, for the control period
