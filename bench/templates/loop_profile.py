@@ -58,7 +58,8 @@ def render(record: dict) -> str:
     )
     opts = " ".join(d["options"])
     intro = (
-        f"{d['label']}: {len(runs)} run(s) of `vtrack demo --duration {d['duration_s']:g}"
+        ("" if d["label"] == "current" else f"{d['label']}: ")
+        + f"{len(runs)} run(s) of `vtrack demo --duration {d['duration_s']:g}"
         f"{' ' + opts if opts else ''}` in lockstep (start-up excluded); median real-time "
         f"factor **{statistics.median(rtfs):.2f}**. Runs: {per_run}. CPU milliseconds per 10 ms "
         "control period (medians over the runs; /proc per thread; the main thread split by "

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+from templates.fmt import fill
+
 
 def _num(v: float | None, fmt: str) -> str:
     return "—" if v is None else format(v, fmt)
@@ -86,4 +88,4 @@ def render(record: dict) -> str:
         table = matrix_table(d["rows"])
     else:
         table = runs_table(d["rows"])
-    return f"{text}\n\n{table}\n\n{success_line(d)}"
+    return f"{fill(text)}\n\n{table}\n\n{success_line(d)}"
