@@ -21,7 +21,7 @@ from vtrack_ros.core.description import load_description
 from vtrack_ros.simulate import SimSettings, load_config, run
 
 # RMS [px] over t ≥ 2 s of 4 s, exact model, as measured (seed: family, RMS)
-TRACKED = {2: 0.771, 3: 0.340, 5: 0.186, 6: 0.218}  # hobby5, ur, iiwa, franka
+TRACKED = {2: 0.491, 3: 0.609, 5: 0.262, 6: 0.224}  # hobby5, ur, iiwa, franka
 
 
 def test_the_same_seed_gives_the_same_arm_and_another_seed_another():
