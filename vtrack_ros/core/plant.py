@@ -4,7 +4,7 @@
   URDF's viscous friction) at ``dt`` (1 kHz), τ held over a step, by the explicit midpoint rule
   (RK2) with the friction taken linearly implicitly: a two-stage Rosenbrock (W-) method whose
   Jacobian is the friction's, −H⁻¹B, (I − γ h J) k₁ = f(y), (I − γ h J) k₂ = f(y + ½ h k₁) −
-  γ h J k₁, y ← y + h k₂, γ = 1 + 1/√2. Each stage is one forward-dynamics (ABA) call of the
+  γ h J k₁, y ← y + h k₂, γ = 1 − 1/√2. Each stage is one forward-dynamics (ABA) call of the
   model with armature I_a + γ h b (:func:`damped_model`): it solves (H + γ h B) q̈ = τ − C q̇ − g
   − B w, with w = q̇ in the first stage and q̇ − γ h q̈₁ at the midpoint. Second order for any
   damping (a W-method is second order whatever its Jacobian), and L-stable in the friction: a
