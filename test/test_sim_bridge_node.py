@@ -355,7 +355,7 @@ def test_a_late_frame_carries_its_capture_time(processes, probe_factory):
 
 def realtime_bridge(world: World, **state) -> SimpleNamespace:
     """The state _physics_until works on, for a world, wall time 100.0 s at step 0."""
-    defaults = {"held": None, "arrivals": [], "delay_steps": 0, "sampled": {}}
+    defaults = {"held": None, "arrivals": [], "delay_steps": 0, "sampled": {}, "failed": False}
     bridge = SimpleNamespace(
         world=world, pacer=Pacer(0.01, 0.05, start=100.0, last=100.0),
         params={"command_timeout": 0.1},
@@ -363,6 +363,7 @@ def realtime_bridge(world: World, **state) -> SimpleNamespace:
     )  # fmt: skip
     bridge._time_out = lambda *args: SimBridge._time_out(bridge, *args)
     bridge._send = lambda *args: SimBridge._send(bridge, *args)
+    bridge._drive = lambda *args: SimBridge._drive(bridge, *args)
     return bridge
 
 
