@@ -335,7 +335,7 @@ def description_world(robot: str, **changes) -> World:
     return World(replace(WorldConfig.of(load_description(robot)), **changes))
 
 
-@pytest.fixture(scope="module", params=["ur5", "panda", "kinova", "so101", "so100"])
+@pytest.fixture(scope="module", params=["ur5", "panda", "kinova", "so101", "so100", "tiago_arm"])
 def robot_world(request):
     with description_world(request.param) as world:
         yield request.param, world
@@ -359,7 +359,9 @@ def test_shipped_robots_load_with_their_joints_and_camera_mount(robot_world):
 def test_gravity_compensation_holds_the_shipped_robots_still(robot_world):
     """Bullet's dynamics (with locked fingers on the Panda, massless tool0/world links) agree
     with pinocchio's gravity: measured drift 6e-15 (ur5) / 3e-13 rad (panda) over 2 s
-    (rounding only; 0.5 s here)."""
+    (rounding only; 0.5 s here). TIAGo's arm_7 (h b / I = 250 at 1 ms): drift 0 over 0.5 s;
+    with the friction given to Bullet explicitly it ran at Bullet's 100 rad/s clamp and the
+    arm drifted 1.25 rad."""
     robot, world = robot_world
     d = load_description(robot)
     model = d.robot_model()
