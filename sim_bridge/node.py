@@ -82,7 +82,7 @@ from sim_bridge.pacing import Pacer
 from sim_bridge.params import PARAMS, camera_link, make_world, multiple, world_config
 from sim_bridge.render import encode
 from vtrack_ros import cdr, topics
-from vtrack_ros.core.plant import Actuator
+from vtrack_ros.core.plant import Actuator, PlantError
 from vtrack_ros.nodes.params import ParameterError, declare, watch
 from vtrack_ros.nodes.runtime import run, stop
 
@@ -157,6 +157,7 @@ class SimBridge(Node):
         self.lockstep_timeouts = 0
         self.stamped_commands = False  # a JointState command came: arrays no longer answer
         self.finished = False  # ``duration`` reached
+        self.failed = False  # the physics failed (PlantError): the node is ending
         self.camera_info = self._camera_info()
         self._info_raw = serialize_message(self.camera_info)  # stamped per frame (cdr)
 
@@ -393,7 +394,7 @@ class SimBridge(Node):
             self.held = received
         self.arrivals.clear()
         self._time_out(now, now, due)
-        self.actuator.drive(self.brake, k0, due)
+        self._drive(k0, due)
         self.pacer.last = now
 
     def _time_out(self, at: float, now: float, due: int) -> None:
@@ -426,7 +427,7 @@ class SimBridge(Node):
 
     def _note_stop(self) -> None:
         """Log once when a stop begins (commands stopped) and once when it ends."""
-        stopped = self.brake.engaged_at is not None and self.brake.released_at is None
+        stopped = self.brake.stopped
         if stopped == self.stopped:
             return
         self.stopped = stopped
@@ -447,9 +448,21 @@ class SimBridge(Node):
         the period's start plus the actuation delay (the command before it until then)."""
         k0 = self.world.steps
         self._send(k0 + self.delay_steps, tau)
-        self.actuator.drive(self.brake, k0, k0 + self.steps_per_period)
+        self._drive(k0, k0 + self.steps_per_period)
         self.k += 1
         self._note_stop()
+
+    def _drive(self, k0: int, k1: int) -> None:
+        """Physics steps [k0, k1) with the commands in flight (through the brake); a physics
+        state that is not finite ends the node (exit 1) with one error naming the joint."""
+        if self.failed:
+            return
+        try:
+            self.actuator.drive(self.brake, k0, k1)
+        except PlantError as exc:
+            self.failed = True
+            self.get_logger().error(f"{exc}: the physics cannot go on, stopping the run")
+            stop(1)
 
     def _finished(self) -> bool:
         """Once ``duration`` sim seconds are published: stop, exit 0 after EXIT_GRACE."""

@@ -23,7 +23,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rclpy.signals import SignalHandlerOptions
 
-from vtrack_ros.nodes.params import EXECUTOR, ParameterError
+from vtrack_ros.nodes.params import EXECUTOR, THREAD_PRIORITY, ParameterError
 from vtrack_ros.paths import config_path
 
 RCLError = _rclpy.RCLError
@@ -75,6 +75,7 @@ SHUTDOWN_LIMIT = 20.0
 # wakes the executor's wait: rclpy's own handler, which would, is not installed, see run)
 WAKE = 0.2
 _stop = threading.Event()
+_status = [0]  # the exit status :func:`run` returns after :func:`stop`
 
 
 def _no_keyboard_interrupt(signum: int, frame: object) -> None:
@@ -83,10 +84,12 @@ def _no_keyboard_interrupt(signum: int, frame: object) -> None:
     _stop.set()
 
 
-def stop() -> None:
+def stop(status: int = 0) -> None:
     """End the node's spin as a signal does: the callback running now finishes, then the spin
-    ends within ``WAKE`` s and :func:`run` shuts down and returns 0. The way for a node to end
-    itself (a ``SystemExit`` raised in a callback is logged by rclpy's executors as FATAL)."""
+    ends within ``WAKE`` s and :func:`run` shuts down and returns ``status`` (1: the node
+    failed). The way for a node to end itself (a ``SystemExit`` raised in a callback is
+    logged by rclpy's executors as FATAL)."""
+    _status[0] = status
     _stop.set()
 
 
@@ -104,6 +107,45 @@ def make_executor(node: Node) -> Executor:
     if (kind or EXECUTOR.default) == "events":
         return EventsExecutor(context=node.context)
     return SingleThreadedExecutor(context=node.context)
+
+
+# how to permit SCHED_FIFO where it is refused, as ros2_control's documentation tells it
+RT_HOW = (
+    "grant CAP_SYS_NICE (sudo setcap cap_sys_nice+ep {python}) or an rtprio limit (a line "
+    "'@realtime - rtprio 99' in /etc/security/limits.conf, your user in group realtime, then "
+    "log in again); or set thread_priority 0"
+)
+
+
+def fifo_priority(priority: int) -> str | None:
+    """SCHED_FIFO at ``priority`` (1-99) for the calling thread; 0 leaves the scheduler alone.
+
+    None when done (or nothing to do), else the one warning that says why not and how to
+    permit it. The thread that spins the node is the one that gets it (ros2_control raises its
+    update thread the same way); the middleware's threads, started before, stay as they are.
+    """
+    if priority <= 0:
+        return None
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except OSError as exc:
+        return (
+            f"thread_priority {priority}: SCHED_FIFO refused ({exc.strerror or exc}), running "
+            "at normal priority; to permit it, " + RT_HOW.format(python=sys.executable)
+        )
+    return None
+
+
+def apply_thread_priority(node: Node) -> None:
+    """The node's ``thread_priority`` (where it declares one) for the thread that spins it."""
+    if not node.has_parameter(THREAD_PRIORITY.name):
+        return
+    priority = node.get_parameter(THREAD_PRIORITY.name).value
+    problem = fifo_priority(priority)
+    if problem:
+        node.get_logger().warning(problem)
+    elif priority > 0:
+        node.get_logger().info(f"thread_priority {priority}: SCHED_FIFO")
 
 
 def run(make_node: Callable[[], Node], argv: list[str] | None = None) -> int:
@@ -146,6 +188,7 @@ def run(make_node: Callable[[], Node], argv: list[str] | None = None) -> int:
     node: Node | None = None
     try:
         node = make_node()
+        apply_thread_priority(node)
         freeze_startup_objects()
         executor = make_executor(node)  # spun as rclpy.spin does, but never waiting unbounded
         executor.add_node(node)
@@ -163,7 +206,7 @@ def run(make_node: Callable[[], Node], argv: list[str] | None = None) -> int:
             node.destroy_node()
         rclpy.try_shutdown()
         faulthandler.cancel_dump_traceback_later()
-    return 0
+    return _status[0]
 
 
 def side_node(node: Node) -> Node:
