@@ -62,6 +62,8 @@ def provenance(record: dict) -> str:
     code = f"commit {record['commit'][:10]}"
     if changed:
         code += f" + uncommitted changes to {', '.join(changed)}"
+    if record.get("commit_end"):
+        code += f" (HEAD was {record['commit_end'][:10]} at the end)"
     return (
         f"<sub>Data `docs/data/{record['name']}.json`: `{record['command']}` on "
         f"{record['date']}, {m['cpu']}, {m['cores']} cores, load average {load_['start']} at "

@@ -10,7 +10,8 @@ wherever README.md or docs/*.md holds ``<!-- render:NAME -->`` … ``<!-- /rende
 The file holds the record render.py and the templates read::
 
     {"name", "template", "command", "date", "machine": {"cpu", "cores"},
-     "load": {"start", "end"}, "wall_s", "commit", "changed": [files], "data": {...}}
+     "load": {"start", "end"}, "wall_s", "commit", "changed": [files],
+     "commit_end": null or the HEAD at the end when it moved, "data": {...}}
 
 ``command`` is how the bench was started (relative to the repository), so that
 ``python bench/render.py --run NAME`` can rerun it. Numbers in ``data`` are stored as
@@ -99,6 +100,8 @@ class Run:
             "wall_s": round(self.elapsed(), 1),
             "commit": self.commit,
             "changed": self.changed,
+            # a commit or merge during the run: later processes of it may have run other code
+            "commit_end": None if (end := commit_and_changes()[0]) == self.commit else end,
             "data": plain(data),
         }
 

@@ -22,7 +22,7 @@ sys.path.insert(0, str(ROOT / "bench"))
 import render  # noqa: E402  (bench/ is not a package)
 
 # a number (or a range of two), then a unit a measurement is given in; or a measure named
-# before its number
+# before its number. A number right after a "/" is a formula's denominator (b·coth(bh/2m)).
 _NUM = r"[−+-]?\d+(?:\.\d+)?(?:e[−-]?\d+)?"
 _UNIT = (
     r"pixels?|(?:milli|micro)?seconds?|minutes?|hours?|(?:centi|milli)?met(?:re|er)s?|degrees?"
@@ -31,7 +31,7 @@ _UNIT = (
     r"|mm|N\s?m|N·m|Nm|N|m|kg|g|%|×|x|KiB|MiB|GiB|kB|MB|GB"
 )
 FIGURE = re.compile(
-    rf"(?<![\w.]){_NUM}(?:\s*(?:[–-]|to)\s*{_NUM})?\s?(?:{_UNIT})(?![\w/²])"
+    rf"(?<![\w./]){_NUM}(?:\s*(?:[–-]|to)\s*{_NUM})?\s?(?:{_UNIT})(?![\w/²])"
     rf"|\b(?:RTF|real-time factor|load average|factor of)\s+{_NUM}"
 )
 
@@ -57,6 +57,7 @@ SETTINGS: dict[str, tuple[str, ...]] = {
         "wall seconds (1 s)",
         "(section *Accuracy per arm*, 0.5× cell)",
         "run the loop at 1× the bridge",
+        "so a 4e-5 kg m² wrist is controlled",
         "above the 20× issue 15 asks for",
         "below issue\n  15's 3×",
         "mostly below, its 2×",
