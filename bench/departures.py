@@ -151,9 +151,10 @@ COLUMNS: list[tuple[str, dict]] = [
 
 
 def inertial_only(names: list[str]):
-    """A TrackingController factory for :func:`simulate.run` whose φ̂(0) keeps only the 10
-    inertial parameters per link of the φ̂(0) run gives it (armature, friction and whatever
-    else the model adds after them set to 0). Those entries still adapt by (33), from the
+    """A controller factory (as :func:`~vtrack_ros.core.baselines.make_controller`) for
+    :func:`simulate.run` whose φ̂(0) keeps only the 10 inertial parameters per link of the
+    φ̂(0) run gives it (armature, friction and whatever else the model adds after them set to
+    0). Those entries still adapt by (33), from the
     floor of their kind (:func:`~vtrack_ros.core.controller.parameter_scales`)."""
     keep = np.array([not n.endswith((".armature", ".friction", ".coulomb")) for n in names])
 
@@ -192,7 +193,7 @@ def one(job: tuple[str, Departure, str, dict, float]) -> dict:
     t0 = time.perf_counter()
     if row.inertial_only:
         names = load_description(robot).robot_model().phi_names
-        with mock.patch.object(simulate, "TrackingController", inertial_only(names)):
+        with mock.patch.object(simulate, "make_controller", inertial_only(names)):
             res = simulate.run(settings, gains)
     else:
         res = simulate.run(settings, gains)
