@@ -1,16 +1,23 @@
-"""The controller node's state topics: what it publishes besides the command and /diagnostics.
+"""What the controller node publishes: the command, its state topics and /diagnostics.
 
-Per published period (every ``state_decimation``-th command): ``/vtrack/timing`` (compute
-time, period, feature age), ``/vtrack/phi_hat`` and, while tracking, the image error, s_y, ξ,
-ẑ, x̂ (``/vtrack/object_estimate``, base frame) and, with every ``markers_decimation``-th of
-those, the RViz markers (x̂, the true target from ``/vtrack/ground_truth/object`` when a
-simulator publishes it, the line of sight through the feature). Message building only: the
-values come from the core's :class:`~vtrack_ros.core.controller.StepResult`. All but the
-markers go out serialised by :mod:`vtrack_ros.cdr`, cheaper than a message object each.
+The command (:class:`ControllerOutputs`, mixed into the node): ``/vtrack/effort_command``
+(JointState: names in ``joints`` order, efforts) and, with ``publish_ros2_control``,
+``/effort_controller/commands`` (Float64MultiArray, same order); the period's counts and
+timing; ``/diagnostics`` every ``diagnostics_period`` and on each event.
+
+The state (:class:`StateOutputs`), per published period (every ``state_decimation``-th
+command): ``/vtrack/timing`` (compute time, period, feature age), ``/vtrack/phi_hat`` and,
+while tracking, the image error, s_y, ξ, ẑ, x̂ (``/vtrack/object_estimate``, base frame) and,
+with every ``markers_decimation``-th of those, the RViz markers (x̂, the true target from
+``/vtrack/ground_truth/object`` when a simulator publishes it, the line of sight through the
+feature). Message building only: the values come from the core's
+:class:`~vtrack_ros.core.controller.StepResult`. All but the markers and /diagnostics go out
+serialised by :mod:`vtrack_ros.cdr`, cheaper than a message object each.
 """
 
 from __future__ import annotations
 
+import statistics
 from typing import Any
 
 import numpy as np
@@ -23,8 +30,9 @@ from vtrack_ros import cdr, topics
 from vtrack_ros.core.camera import Camera
 from vtrack_ros.core.controller import StepResult
 from vtrack_ros.core.robot import RobotModel
+from vtrack_ros.core.supervisor import State
 from vtrack_ros.nodes import markers
-from vtrack_ros.nodes.runtime import polled, side_node, take_newest
+from vtrack_ros.nodes.runtime import ERROR, OK, WARN, diagnostic, polled, side_node, take_newest
 
 VECTORS = (topics.IMAGE_ERROR, topics.S_Y, topics.XI, topics.Z_HAT, topics.TIMING)
 
@@ -112,3 +120,81 @@ class StateOutputs:
     def destroy(self) -> None:
         if self._side is not None:
             self._side.destroy_node()
+
+
+class ControllerOutputs:
+    """The command and /diagnostics of the controller node (:mod:`.controller_node`).
+
+    A mixin: the publishers (``_pub_effort``, ``_pub_array``, ``_pub_diag``, ``_state``: a
+    :class:`StateOutputs`), the counts and the supervisor are the node's, set up in its
+    ``__init__``.
+    """
+
+    def _send(self, t: float, stamp: Any, tau: np.ndarray, tracking: bool) -> None:
+        """The command τ (n,) for sample time ``t`` [s] on the effort topics; ``tracking``:
+        the law's (else a hold's)."""
+        self.counts["steps" if tracking else "hold_steps"] += 1
+        effort = tau[self._out].tolist()
+        self._pub_effort.publish(
+            cdr.joint_state((stamp.sec, stamp.nanosec), self._joints, effort=effort)
+        )
+        if self._delay is not None:
+            self._delay.sent(t, np.array(effort))
+        if self._pub_array is not None:
+            self._pub_array.publish(cdr.float64_array(effort))
+
+    def _publish(
+        self, t: float, stamp: Any, result: StepResult | None, compute: float, now: float
+    ) -> None:
+        """The period's counts, and its state when due (after :meth:`_send`); ``compute``
+        [s]: the step's time, up to the command and of its update after."""
+        period = np.nan if self._last_t is None else t - self._last_t
+        self._last_t = t
+        self.counts["overruns"] += compute > self._period
+        self.counts["late_periods"] += bool(period > 1.5 * self._period)
+        self._compute.append(compute)
+        if result is not None:
+            self.counts["saturated"] += result.saturated
+        if not self._state.due():
+            return
+        latest = self.rates.latest
+        age = np.nan if latest is None else now - latest[0]
+        view = None
+        if self._joint is not None:
+            view = (self.robot, self.controller.camera, self._joint[0], self.controller.y_d)
+        self._state.publish(stamp, (compute, period, age), self.controller.phi_hat, result, view)
+
+    def _report(self, event: str | None = None) -> None:
+        """/diagnostics: state, counts, compute time since the last report; also on events.
+        Every report repeats the last event (``last_event``, ``last_event_stamp`` [s])."""
+        state = self.supervisor.state
+        # waiting for the first inputs is the normal start-up, not a warning; hold is
+        level = {State.TRACKING: OK, State.WAITING: OK, State.FAULT: ERROR}.get(state, WARN)
+        if level == OK and self._at_limit:
+            level = WARN
+        compute, horizons = self._compute, self._horizons
+        if event is None:
+            self._compute, self._horizons = [], []
+        values: dict[str, object] = {
+            "state": state.value,
+            "reason": self.supervisor.reason,
+            "transitions": self.supervisor.transitions,
+            **self.counts,
+            "compute_median_ms": f"{1e3 * statistics.median(compute):.3f}" if compute else "nan",
+            "compute_max_ms": f"{1e3 * max(compute):.3f}" if compute else "nan",
+            "prediction_median_ms": f"{1e3 * statistics.median(horizons):.3f}"
+            if horizons
+            else f"{1e3 * self.controller.gains.prediction:.3f}",
+            "at_position_limit": ", ".join(self._at_limit),
+        }
+        if event is not None:
+            values["event"] = event
+            # the node's time as the supervisor sees it: a restarted node's /clock can still
+            # be 0 at its first transition (two controllers' starts then had one stamp)
+            self._last_event = (event, f"{self._now():.9f}")
+        if self._last_event is not None:
+            values["last_event"], values["last_event_stamp"] = self._last_event
+        message = f"{state.value}: {self.supervisor.reason}"
+        if self._at_limit:
+            message += f"; at a position limit: {', '.join(self._at_limit)}"
+        self._pub_diag.publish(diagnostic(self, level, message, values))
