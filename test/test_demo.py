@@ -28,7 +28,7 @@ from vtrack_ros import topics
 from vtrack_ros.analysis.bag import Recording, Series
 from vtrack_ros.core.description import load_description
 from vtrack_ros.core.trajectories import TrajectorySpec, make_trajectory
-from vtrack_ros.demo import EXIT_INTERRUPTED, EXIT_USAGE, REALTIME_NICE, realtime_nice
+from vtrack_ros.demo import EXIT_INTERRUPTED, EXIT_USAGE
 from vtrack_ros.demo_nodes import (
     AUTOGROUP,
     Monitor,
@@ -37,6 +37,7 @@ from vtrack_ros.demo_nodes import (
     free_domain,
     priority_missing,
 )
+from vtrack_ros.demo_params import REALTIME_NICE, realtime_nice
 from vtrack_ros.demo_results import joint_limit_excess
 from vtrack_ros.nodes.runtime import seconds
 from vtrack_ros.paths import config_path

@@ -25,7 +25,7 @@ from vtrack_ros import topics
 from vtrack_ros.core.description import load_description
 from vtrack_ros.core.plant import Actuator
 from vtrack_ros.core.trajectories import TrajectorySpec, make_trajectory
-from vtrack_ros.demo import robot_parameters
+from vtrack_ros.demo_params import robot_parameters
 from vtrack_ros.nodes.runtime import seconds
 
 pytestmark = pytest.mark.ros

@@ -23,7 +23,7 @@ from vtrack_ros.core.description import load_description
 from vtrack_ros.core.plant import PlantError
 from vtrack_ros.core.robot import ModelError, RobotModel
 from vtrack_ros.core.trajectories import TrajectorySpec, make_trajectory
-from vtrack_ros.demo import robot_parameters
+from vtrack_ros.demo_params import robot_parameters
 from vtrack_ros.nodes.controller_params import PARAMS as CONTROLLER_PARAMS
 from vtrack_ros.nodes.controller_params import load_robot
 from vtrack_ros.nodes.params import ParameterError

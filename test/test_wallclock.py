@@ -9,7 +9,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from vtrack_ros.demo import EXIT_OK, EXIT_USAGE, main, node_parameters, parser
+from vtrack_ros.demo import EXIT_OK, EXIT_USAGE, main, parser
+from vtrack_ros.demo_params import node_parameters
 
 NODES = ("sim_bridge", "vision", "controller", "recorder")
 
