@@ -1,6 +1,6 @@
 """Robot descriptions: the one place that reads a robot's YAML file and finds its URDF.
 
-A robot is a small YAML file (``config/robots/NAME.yaml``, issue 11)::
+A robot is a small YAML file (``config/robots/NAME.yaml``)::
 
     urdf: package://example-robot-data/robots/ur_description/urdf/ur5_robot.urdf
     joints: [...]          # optional: every non-fixed joint on the chain root -> camera_link

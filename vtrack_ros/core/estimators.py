@@ -23,9 +23,9 @@ from vtrack_ros.core.jacobians import inverse_2x2
 
 def _inverse_gram(G: np.ndarray) -> np.ndarray:
     """G⁻¹ (m, m) of a symmetric positive definite Gram matrix G, m = 2
-    (:func:`~vtrack_ros.core.jacobians.inverse_2x2`) or 3, by its adjugate in floats: numpy's
-    general solve costs 20 µs at this size (AMD EPYC, issue 15). Raises LinAlgError for a
-    singular G."""
+    (:func:`~vtrack_ros.core.jacobians.inverse_2x2`) or 3, by its adjugate in floats, several
+    times faster than numpy's general solve at this size (docs/results.md, section 'Speed').
+    Raises LinAlgError for a singular G."""
     if len(G) == 2:
         return inverse_2x2(G)
     (a, b, c), (_, d, e), (_, _, f) = G.tolist()
@@ -84,7 +84,7 @@ class RateEstimator:
         # numpy's SVD least squares (3× the cost here) to 1.3e-11 relative
         scale = max(abs(float(tau[0])), abs(float(tau[-1])))
         s = tau / scale
-        A = np.empty((len(s), deg + 1))  # columns 1, s, s² (filled: np.stack costs 6 µs)
+        A = np.empty((len(s), deg + 1))  # columns 1, s, s² (filled: cheaper than np.stack)
         A[:, 0] = 1.0
         A[:, 1] = s
         if deg == 2:
@@ -239,7 +239,7 @@ class FeatureRates:
             raise ValueError("no feature sample yet")
         if isinstance(self.features, EgoMotionRateEstimator):
             y, yd, ydd = self.features.estimate(t, image_jacobian(latest[1]) @ qd)
-            qdd = np.zeros(len(qd))  # np.zeros_like costs 2 µs
+            qdd = np.zeros(len(qd))  # cheaper than np.zeros_like
         else:
             self.joints.add(t, qd)
             y, yd, ydd = self.features.estimate(t)

@@ -23,21 +23,21 @@ class Gains:
     K5⁻¹ = γ diag(scale_i²) / h̄, scale_i = max(|φ̂(0)_i|, floor of its kind) (so masses and
     inertias, three orders of magnitude apart, adapt at comparable relative rates) and h̄ the
     mean diagonal of H̃(q_posture) [kg m²] (so the adaptation's speed relative to the arm's
-    dynamics does not grow with the arm's size: on the 3-DOF arm h̄ = 0.0167 kg m², and
-    γ = 8.4 would be the former γ = 500 without h̄; without it a UR5 diverged). The default
-    γ = 4 keeps a margin for actuation delay: at 8.4 the Panda diverged with 10 ms of it.
+    dynamics does not grow with the arm's size: on the 3-DOF arm h̄ = 0.0167 kg m²; without
+    h̄ the gain that suits it makes a UR5 diverge). The default γ = 4 keeps a margin for
+    actuation delay: at twice it the Panda diverges with 10 ms of delay.
     Each step is bounded for the sampled loop (ADAPT_LOOP_GAIN, ADAPT_STEP, the Coulomb
     parameters by :func:`coulomb_limit`; :meth:`TrackingController._adapt`).
     ``coulomb_scale`` [N m] is the floor of the Coulomb parameters (an addition to the paper's
     φ, :mod:`vtrack_ros.core.robot`), whose φ̂(0) is 0: 0.05 adapts them to a plant's 0.02 N m
     within 10 s (core/controller.py's _SCALE_FLOOR says what the other values cost); 0 leaves
-    them at φ̂(0), the paper's φ (config/paper_as_printed.yaml: with 0.05 its pure sgn K3
-    term and the adapting dry friction diverged, 182 px, against 15.8 px with 0.01).
+    them at φ̂(0), the paper's φ (config/paper_as_printed.yaml: its pure sgn K3 term and dry
+    friction adapting at 0.05 diverge together).
 
     ``K1`` and ``K2`` empty (the default) mean *from the model* (:func:`model_gains`):
     K1 = ``bandwidth`` · H̃(q0) and K2 = ``image_bandwidth`` · (D̂ H̃⁻¹ D̂ᵀ)⁻¹, so the same
-    numbers give the same closed-loop rates [rad/s] on any arm; given explicitly they keep
-    their old meaning. ``null_gain`` [1/s] pulls the null space of the image task toward the
+    numbers give the same closed-loop rates [rad/s] on any arm; given explicitly they are
+    used as given. ``null_gain`` [1/s] pulls the null space of the image task toward the
     posture; ``limit_gain`` [1/s] and ``limit_margin`` [rad] bound q̇_r near a joint limit
     (:mod:`vtrack_ros.core.redundancy`). ``prediction`` [s]: the command is computed for the
     state predicted that far ahead, the time it takes to act (:meth:`TrackingController.step`);
@@ -50,13 +50,11 @@ class Gains:
     after each adaptation step φ̂ is projected onto the physically consistent parameters (per
     body a positive semi-definite pseudo-inertia and at least 10 % of the initial mass;
     armature and friction ≥ 0), exactly in the metric of K5 (:mod:`vtrack_ros.core.physical`),
-    so the Lyapunov argument of (33) keeps holding. On by default: on the 3-DOF arm φ̂ ended
-    non-physical in 21 of the 46 runs of bench/accuracy.py's robustness part without it,
-    and the tracking did not change by more than ±0.03 px in the cells measured (0.147 px
-    exact, 0.301 at 0.5×, 0.440 with 10 ms delay + 2 frames + 5 ms jitter, 3.52 px with the
-    plant ≠ model of issue 13 at the former Coulomb floor). (The earlier projection, which
-    kept each body's centre of mass and was not a projection in the K5 metric, took the
-    10 ms + 2 frames case from 0.295 to 47.6 px.) The hold always uses the projected φ̂.
+    so the Lyapunov argument of (33) keeps holding. On by default: without it φ̂ ends
+    non-physical in many of the robustness runs at nearly the same tracking
+    (docs/results.md, sections 'Robustness' and 'Departures from the paper'). It must be
+    the projection in K5's metric: one that keeps each body's centre of mass instead
+    destabilises the delayed cases. The hold always uses the projected φ̂.
     """
 
     lam: float | tuple[float, ...] = 20.0

@@ -23,7 +23,7 @@ leaves Coulomb friction out.
 The URDF's ``<dynamics friction>`` (pinocchio's ``model.friction``) is not read: published
 descriptions carry placeholders there (the Unitree Z1: 1–2 N m per joint), and with such a
 φ_c(0) on joints of 0.00076 kg m² the ramp c/ε = 50–100 N m s/rad is a velocity gain no 100 Hz
-loop holds (measured: the Z1 lost the target after 1.84 s; with φ_c(0) = 0 it tracks, 0.48 px).
+loop holds (the Z1 loses the target within two seconds; with φ_c(0) = 0 it tracks).
 Give ``coulomb=`` (or the node's ``phi0``) for an arm whose dry friction is known.
 """
 
@@ -38,9 +38,9 @@ import pinocchio as pin
 
 INERTIA_NAMES = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
 # [rad/s] width of the smooth sign sat(q̇_r / ε) of the Coulomb columns: on the 4 cm, 0.3 Hz
-# circle the arm3dof's joints move at up to 0.105, 0.095, 0.055 rad/s (measured), so the full
-# Coulomb torque acts over most of a cycle, and the ramp is twice the 0.0096 rad/s step of a
-# velocity differentiated from a 16-bit encoder at 100 Hz (2π / 2^16 / 0.01 s)
+# circle the arm3dof's joints move at up to about 0.1 rad/s, so the full Coulomb torque acts
+# over most of a cycle, and the ramp is twice the 0.0096 rad/s step of a velocity
+# differentiated from a 16-bit encoder at 100 Hz (2π / 2^16 / 0.01 s)
 COULOMB_EPS = 0.02
 
 
@@ -340,8 +340,7 @@ class RobotModel:
 
         Coulomb friction is left out, also the model's own: a plant's dry friction is
         :class:`~vtrack_ros.core.plant.Plant`'s stick–slip model, which calls this; the
-        controller's prediction over the actuation delay integrates this too. (Measured on
-        d2c1d55: a prediction with φ̂ and its Coulomb term, Coulomb scale floor 0.1, tracks
-        issue 13's friction cell at 1.11–1.17 px over 5 seeds, but 20 ms of actuation delay
-        then diverges, 154–180 px; so it is not used.)"""
+        controller's prediction over the actuation delay integrates this too: a prediction
+        that also integrates φ̂'s Coulomb term tracks a plant with dry friction but diverges
+        under 20 ms of actuation delay, so it is not used."""
         return pin.aba(self.model, self.data, q, qd, tau - self.friction * qd)  # a new array

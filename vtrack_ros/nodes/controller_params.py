@@ -135,7 +135,7 @@ PARAMS = (
     Param("markers_decimation", 4, "publish /vtrack/markers with every Nth publication of the "
           "state topics only (4: 25 Hz of a 100 Hz loop, about the rate RViz draws at; a "
           "MarkerArray each period is a large part of the controller's CPU: docs/results.md, "
-          "loop profiles)",
+          "section 'Speed')",
           min=1, max=1000, **STRUCTURE),
     Param("sync_inputs", False, "step on each joint state (bridge lockstep) instead of a timer",
           **STRUCTURE),

@@ -8,8 +8,8 @@ so Jazzy's ``ros2 bag info`` / ``ros2 bag play`` can read it.
 - Subscriptions are raw (serialized CDR bytes are written as received, never deserialized),
   reliable unless every publisher is best effort, with a deep queue (``queue_depth``). They
   belong to a second node, ``<name>_io``, that is never spun: every ``drain_period`` s one
-  timer takes all queued messages (measured, 12 topics at 100 Hz: 4 % of a core, against 20 %
-  with one executor callback per message). It ignores the process-wide arguments, so a
+  timer takes all queued messages, far cheaper than one executor callback per message
+  (docs/results.md, section 'Speed'). It ignores the process-wide arguments, so a
   ``__node`` remap renames only the recorder; topic remaps are applied by the recorder's name
   resolution, and the bag names a topic as the ``topics`` parameter does.
 - The package's topics (:data:`KNOWN_TYPES`: :data:`vtrack_ros.topics.TYPES` and the
@@ -209,8 +209,8 @@ class Recorder(Node):
         A subscription made before its publishers existed (reliable, volatile) is made again
         to suit them (best effort, transient local, another type) as long as it has received
         nothing, so that nothing is recorded twice. A topic that is recording is settled (its
-        bag connection was made at its first message) and not queried: 15 graph queries
-        every 0.1 s were a quarter of the recorder's CPU in a lockstep demo (issue 15).
+        bag connection was made at its first message) and not queried, since graph queries
+        at every poll would be a large share of the recorder's CPU.
         """
         self.drain()
         for topic in self.wanted:

@@ -48,10 +48,8 @@ def freeze_startup_objects() -> int:
     collector's reach; returns how many. Later collections scan only what the spin allocates.
 
     A node process holds hundreds of thousands of objects after start-up (rclpy, numpy,
-    pinocchio, pybullet); each full collection scanned them all. Measured over a 10 s
-    lockstep demo (1000 periods), GC time per process: bridge 350 -> 55 ms, recorder 233 ->
-    112 ms, vision 128 -> 21 ms, controller 129 -> 45 ms (issue 15), and no more 0.1 s pauses
-    in the middle of the lockstep chain.
+    pinocchio, pybullet); without the freeze each full collection scans them all, costs CPU
+    in every process and pauses the lockstep chain (docs/results.md, section 'Speed').
     """
     gc.collect()
     gc.freeze()
@@ -65,9 +63,9 @@ SIGNALS = (signal.SIGINT, signal.SIGTERM)
 LINGER = 0.15
 # s the shutdown after the spin may take (linger, destroy_node, rclpy shutdown; the recorder
 # finalises its bag in destroy_node) before the process dumps every thread's stack to stderr
-# and exits 1: a hung shutdown (once in CI: a vision node still there 10 s after SIGINT, with
-# nothing in its log) is then a logged failure with the place it hung, not a process left
-# behind. ``kill -USR1 PID`` dumps the stacks of a running node the same way.
+# and exits 1: a hung shutdown (a node still there seconds after SIGINT, with nothing in its
+# log) is then a logged failure with the place it hung, not a process left behind.
+# ``kill -USR1 PID`` dumps the stacks of a running node the same way.
 SHUTDOWN_LIMIT = 20.0
 
 
@@ -98,10 +96,9 @@ def make_executor(node: Node) -> Executor:
 
     ``events``: rclpy's EventsExecutor (experimental in Jazzy), which dispatches from a C++
     event queue. rclpy's SingleThreadedExecutor rebuilds a wait set in Python on every wake
-    (each subscription, timer, parameter service and guard condition of the node): the
-    largest item of the controller's CPU (2.82 of 6.53 ms per period, docs/results.md
-    ``loop-profile-epyc-before``; 0.70 of 3.12 in the C++ spin after). The whole test
-    suite passes with either.
+    (each subscription, timer, parameter service and guard condition of the node), the
+    largest item of the controller's CPU with it (docs/results.md, section 'Speed'). The
+    whole test suite passes with either.
     """
     kind = node.get_parameter(EXECUTOR.name).value if node.has_parameter(EXECUTOR.name) else None
     if (kind or EXECUTOR.default) == "events":

@@ -5,7 +5,7 @@ Subscribes ``/camera/image_raw`` and ``/camera/camera_info``; publishes ``/vtrac
 ``/diagnostics`` (detection rate, latency, lost/found events) and, when enabled and
 subscribed, ``/vtrack/debug_image``. The detection itself is :mod:`vtrack_ros.vision`.
 
-Cheap per frame (issue 15): both subscriptions take the serialised bytes (``raw=True``); the
+Cheap per frame: both subscriptions take the serialised bytes (``raw=True``); the
 image is a numpy view of them (:mod:`vtrack_ros.cdr`, no deserialisation, no copy).
 camera_info (depth 1) is never run by the executor: the node takes the latest one itself at
 each image (:func:`~vtrack_ros.nodes.runtime.polled`), so it costs no wake-up of its own; it is
@@ -144,8 +144,8 @@ class VisionNode(Node):
         """``kwargs`` go to :class:`rclpy.node.Node` (e.g. ``parameter_overrides`` in tests)."""
         super().__init__("vision", **kwargs)
         self._values = declare(self, PARAMS)
-        # process-wide; OpenCV's pool (a thread per core) woke for each small window and cost
-        # more CPU than it saved: 1.17 of 5.68 ms per period in its worker (issue 15)
+        # process-wide; OpenCV's pool (a thread per core) wakes for each small window and
+        # costs more CPU than it saves (docs/results.md, section 'Speed')
         cv2.setNumThreads(self._values["opencv_threads"] or -1)  # -1: OpenCV's default
         self._configure(self._values)
         watch(self, PARAMS, self._on_change)
@@ -223,7 +223,7 @@ class VisionNode(Node):
             self._total["bad"] += 1
             self.get_logger().warning(f"image dropped: {exc}", throttle_duration_sec=2.0)
             return
-        if found is not None:  # first: the controller waits for it (issue 15)
+        if found is not None:  # published first: the controller's step waits for it
             u, v = self._rectified(found.u, found.v)
             self._feature_pub.publish(
                 cdr.stamped_xyz((img.sec, img.nanosec), img.frame_id, (u, v, 0.0))
