@@ -2,8 +2,8 @@
 
 The robot: ``urdf`` (a path, ``file://`` or ``package://`` URI), ``joints`` (controlled; the
 URDF's other movable joints are locked at ``initial_positions``), the camera's mount
-``camera_link`` + ``hand_eye`` as the controller takes it (``camera_frame`` alone, the old
-way, names an optical frame of the URDF).
+``camera_link`` + ``hand_eye`` as the controller takes it, or ``camera_frame`` alone, an
+optical frame of the URDF.
 """
 
 from __future__ import annotations
@@ -209,7 +209,7 @@ def multiple(x: float, unit: float) -> int | None:
 
 
 def camera_link(p: dict[str, Any]) -> str:
-    """The link the camera is mounted on: ``camera_link``, or the old ``camera_frame``."""
+    """The link the camera is mounted on: ``camera_link``, or ``camera_frame`` when it is empty."""
     return p["camera_link"] or p["camera_frame"]
 
 
@@ -229,7 +229,7 @@ def make_world(p: dict[str, Any], config: WorldConfig) -> World:
 
 
 def camera_parameter(p: dict[str, Any]) -> str:
-    """The parameter that names the camera's link: ``camera_link``, or the old ``camera_frame``."""
+    """The parameter that names the camera's link: ``camera_link``, else ``camera_frame``."""
     return "camera_link" if p["camera_link"] else "camera_frame"
 
 
