@@ -16,7 +16,7 @@
 #   (0.1 kg) and inertias (1e-5 kg m²) differ by four orders, and h̄ the mean joint inertia at
 #   the start pose (0.0167 kg m² on config/arm3dof.urdf); adapt_gain = 5 · h̄ = 0.084 below is
 #   the paper's number in our form, i.e. K5⁻¹_i = 5·scale_i² (slow). The literal uniform
-#   K5⁻¹ = 5 on our 36 parameters diverged in the ROS-free prototype (design notes).
+#   K5⁻¹ = 5 on our 36 parameters diverges in ROS-free simulation (design notes).
 # - φ̂(0): the paper lists a hand-derived 17-parameter vector for its own regressor,
 #     (0.0022 0 0.0032 0 0.0005 0.0009 -0.0027 0.0005 0.0005 0.0035 0.0005 0.0012 -0.0001
 #      0.002 0.0004 0.0259 0.0061)ᵀ,
