@@ -351,7 +351,7 @@ def test_lockstep_outside_the_image_holds_and_a_core_fault_recovers(context, mon
 def test_lockstep_update_after_the_command_failing_faults_from_the_next_period(
     context, monkeypatch
 ) -> None:
-    """x̂ and φ̂ are integrated after the command went out (issue 15): a failure there leaves
+    """x̂ and φ̂ are integrated after the command went out: a failure there leaves
     that period's command the law's, counts a fault, resets x̂ and holds from the next period."""
     t0 = 2.0
     node, peer, executor, drive = started_with_camera(
@@ -401,8 +401,8 @@ def holds(peer: Peer, executor: SingleThreadedExecutor, count: int) -> list[str]
 @pytest.mark.timeout(60)
 def test_timer_mode_rate_hold_on_lost_target_and_stale_joints_and_recovery(context) -> None:
     """Wall time, 50 Hz timer: the inputs come and go; the states follow. Timeouts 0.25 s:
-    with 0.1 s a pause of the test process on the slower CI machine (the AMD EPYC) once left
-    the node in hold after a second of fresh inputs."""
+    with 0.1 s a pause of the test process on a slow, loaded machine can leave the node in
+    hold after a second of fresh inputs."""
     rate = 50.0
     node, peer, executor = start(
         context,
@@ -673,9 +673,9 @@ def test_lockstep_first_step_waits_longer_for_the_first_feature(context) -> None
 @pytest.mark.timeout(60)
 def test_sync_a_newer_joint_state_is_answered_with_its_own_data_and_stamp(context) -> None:
     """Realtime: the next joint state comes before the feature of the pending one. The node
-    answers the newer joint state at once, with its stamp and its q, q̇; before the fix it
-    answered the older stamp with the newer q, q̇ (a command stamped with a sample it was not
-    computed from; the bridge's actuation delay counts from that stamp). Here in the waiting
+    answers the newer joint state at once, with its stamp and its q, q̇, never the older
+    stamp with the newer q, q̇ (a command stamped with a sample it was not computed from;
+    the bridge's actuation delay counts from that stamp). Here in the waiting
     state (no camera yet), where each command is the hold torque g(q) − damping q̇."""
     node, peer, executor = start(context, use_sim_time=True, sync_inputs=True, sync_wait=0.3)
     drive = Lockstep(node, peer, executor)
@@ -698,8 +698,8 @@ def test_sync_a_newer_joint_state_is_answered_with_its_own_data_and_stamp(contex
 def test_a_step_takes_every_queued_feature_first(context) -> None:
     """Five features queued behind a joint state (a node that fell behind): the step uses the
     newest, stamped with the joint state's time, so the image error is that feature's (no
-    extrapolation). Before the fix the executor ran the joint state's step first, on none of
-    them (in a realtime demo the first steps ran on a feature 0.1 s old)."""
+    extrapolation). An executor that ran the joint state's step first would step on none of
+    them (in a realtime demo, on a feature 0.1 s old)."""
     node, peer, executor = start(context, use_sim_time=True, sync_inputs=True, sync_wait=0.0)
     drive = Lockstep(node, peer, executor)
     drive.clock(1.0)
@@ -749,8 +749,8 @@ def test_measured_prediction_covers_the_wait_for_the_feature(context) -> None:
         command = next(e for e in peer.efforts if ns(e) == t_ns)
         # atol 1e-9: the node's dt from the stamps is 0.01 to the last bits only (4e-12 seen)
         np.testing.assert_allclose(command.effort, tau, rtol=1e-9, atol=1e-9)
-    # a runtime change keeps the fixed part of the horizon (the node once zeroed the core's
-    # prediction and rebuilt its gains from the core's: after any change, 0)
+    # a runtime change keeps the fixed part of the horizon (gains rebuilt from the core's,
+    # whose prediction is the whole horizon, would zero it)
     same = [float(v) for v in CAMERA.principal_point]
     assert node.set_parameters([Parameter("y_d", value=same)])[0].successful
     assert node.controller.gains.prediction == 0.003
@@ -761,8 +761,8 @@ def test_measured_prediction_follows_the_delay_echoed_in_the_efforts(context) ->
     """The joint states report as effort the command of the sample three periods earlier
     (it came into force 20-30 ms after its sample: a driver on its own clock, a slow machine).
     The measured prediction becomes that delay, 25 ms ± half a period, where `prediction`
-    + the joint state's age gave 3-10 ms (a realtime demo on a 2-core AMD EPYC measured
-    19-38 ms of delay, predicted 13 ms, and diverged)."""
+    + the joint state's age alone give 3-10 ms (a realtime demo that predicts too little of
+    such a delay diverges)."""
     params = dict(use_sim_time=True, sync_inputs=True, sync_wait=0.3, prediction=0.003,
                   prediction_measured=True, max_prediction=0.05)  # fmt: skip
     node, peer, executor, drive = started_with_camera(context, 0.99, **params)
@@ -834,8 +834,8 @@ def test_timer_mode_steps_once_per_joint_state(context) -> None:
 def test_an_event_before_the_first_clock_carries_the_joint_states_time(context) -> None:
     """A restarted controller meets a running bridge: its first transition can come before its
     first /clock, when its clock still reads 0. The event's stamp is the node's time as its
-    supervisor sees it (the joint state's), not 0: two controllers' starts in one bag had one
-    stamp, 0, and counted as one (test_faults' restart test, seen twice in CI)."""
+    supervisor sees it (the joint state's), not 0: with 0, two controllers' starts in one bag
+    would have one stamp and count as one (test_faults' restart test)."""
     node, peer, executor = start(context, **LOCKSTEP)  # no /clock sent
     peer.send_info()
     assert spin_until(executor, lambda: node.camera_ready, 5.0)

@@ -150,7 +150,7 @@ def test_no_adaptation_while_the_torque_saturates(robot):
 
 def test_a_deferred_step_sends_the_same_torque_and_finishes_to_the_same_state(robot):
     """step(deferred=True) gives the torque before x̂ and φ̂ are integrated (a node sends it
-    first, issue 15); finish() then, or the next step or hold, integrates them: the same
+    first); finish() then, or the next step or hold, integrates them: the same
     torques and states as plain steps, bit for bit (a step left unfinished every 4th, a hold
     after the 17th)."""
     plain, deferred = (TrackingController(robot, Camera.paper(), Gains()) for _ in range(2))
@@ -220,8 +220,8 @@ def test_membership_shortcut_agrees_with_the_eigenvalues(robot):
 
 def test_the_active_set_method_finds_the_exhaustive_searchs_multipliers():
     """The projection's small programme (min ½ μᵀQμ − rᵀμ, μ ≥ 0, Q = G Gᵀ of unit rows): the
-    Lawson-Hanson active-set method that replaced the search over all 2^k active sets (up to
-    30 ms a control step when φ̂ pressed against C) gives the same μ, on random programmes of
+    Lawson-Hanson active-set method gives the same μ as the search over all 2^k active sets
+    (too slow for a control step when φ̂ presses against C), on random programmes of
     the projection's size (k ≤ 7 cuts in 10 dimensions), some with dependent rows. The KKT
     conditions are checked here, not by the solvers."""
     rng = np.random.default_rng(5)

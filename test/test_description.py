@@ -1,4 +1,4 @@
-"""Robot descriptions (issue 11): URDF/URI resolution, checks, the shipped robots."""
+"""Robot descriptions: URDF/URI resolution, checks, the shipped robots."""
 
 from __future__ import annotations
 
@@ -318,7 +318,7 @@ def test_limit_excess_names_the_joints_that_left_their_range():
     assert excess["panda_joint6"] == pytest.approx(0.05)
 
 
-# ------------------------------------------------------- URDFs as people have them (issue 22)
+# ---------------------------------------------------------------- URDFs as people have them
 def edit_urdf(xml: str, *, tip_first: bool = False, add: str = "", **types: str) -> str:
     """arm3dof's URDF changed as published URDFs are: joints listed tip first (as SO-101's),
     joint types changed (``joint1="continuous"``: position limits dropped), elements added."""

@@ -1,4 +1,4 @@
-"""Tests that could catch a wrong law (issue 13): q̈_r (19)–(20) against the time derivative of
+"""Tests that could catch a wrong law: q̈_r (19)–(20) against the time derivative of
 q̇_r, the adaptation (33) by the paper's Lyapunov function (41), the observer's ξ → 0 at the
 rate K4 (30)–(32).
 
@@ -360,7 +360,7 @@ def xi_decay(camera, target, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndar
             joint_motion, lambda t: TARGET, DT, MOVING_RATE_TOL, 1.6e-3, id="moving-camera"
         ),
         # measured: 3.1e-2 and 2.5e-3, residual 1.7e-2: the target's acceleration enters the
-        # Euler step as a forcing O(dt) (at 10 ms the rate was 37 % off), hence 1 ms here
+        # Euler step as a forcing O(dt) (at 10 ms the rate is 37 % off), hence 1 ms here
         pytest.param(joint_motion, target_motion, 0.001, 0.065, 0.035, id="moving-both"),
     ],
 )

@@ -262,8 +262,8 @@ def test_controller_killed_and_restarted_converges_again(system):
     gap = np.flatnonzero(np.diff(t_cmd) > 1.5 * PERIOD)
     # the periods without a controller (bridge: its hold after lockstep_timeout): one
     # outage, after which every period has its command. Inside it the restarted controller
-    # may answer a joint state the bridge had already given up on (CI: commands 1.99, 2.02,
-    # 2.04: the bridge ignored the late 2.02 and said so), never more than a few.
+    # may answer a joint state the bridge had already given up on (commands 1.99, 2.02, 2.04:
+    # the bridge ignores the late 2.02 and says so), never more than a few.
     assert len(gap) >= 1
     outage = (t_cmd[gap[0]], t_cmd[gap[-1] + 1])
     late = gap[-1] - gap[0]  # commands inside the outage

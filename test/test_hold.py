@@ -1,8 +1,8 @@
-"""Issue 13: after a violent target loss the hold keeps the arm up without ``hold_stiffness``.
+"""After a violent target loss the hold keeps the arm up without ``hold_stiffness``.
 
-Commit 1d5d59e saw the arm sag 0.65 rad in hold after the adaptation had driven φ̂ to its
-bound (gravity compensation with a non-physical φ̂); ``hold_stiffness`` covered the symptom.
-The hold now takes gravity from masses kept physical and the adaptation stops while the torque
+An adaptation that drives φ̂ to its bound makes the hold's gravity compensation, with a
+non-physical φ̂, let the arm sag; ``hold_stiffness`` would only cover the symptom. The hold
+takes gravity from masses kept physical and the adaptation stops while the torque
 saturates. Run as the fault tests do: the four nodes in lockstep, asserted on the bag.
 """
 

@@ -145,8 +145,8 @@ def test_first_command_in_hold_and_in_tracking_is_the_papers_torque(context, qd,
 @pytest.mark.timeout(60)
 def test_per_joint_gains_are_in_the_joints_order(context) -> None:
     """K1 and K3 given per joint follow the ``joints`` parameter's order, as torque_limit,
-    q_posture and the published efforts do (they were taken in the model's order: the
-    efforts were off by up to 0.098 N m)."""
+    q_posture and the published efforts do (taken in the model's order, the efforts of this
+    arm would be off by up to 0.098 N m)."""
     k1 = {"joint1": 0.3, "joint2": 0.5, "joint3": 0.2}
     k3 = {"joint1": 0.01, "joint2": 0.04, "joint3": 0.02}
     joints = LOCKSTEP["joints"]

@@ -54,9 +54,9 @@ print("exited", status, round(time.monotonic() - start, 2), flush=True)
 
 
 def test_the_stop_flag_ends_a_spin_that_nothing_wakes(ros_env) -> None:
-    """In CI an idle vision node was still in the executor's wait 10 s after SIGINT; the spin
-    now wakes every WAKE s and ends once the Python-level handler ran (here without rclpy's
-    handler having seen a signal: before the fix this spun for ever)."""
+    """An idle node must not stay in the executor's wait after SIGINT: the spin wakes every
+    WAKE s and ends once the Python-level handler ran (here without rclpy's handler having
+    seen a signal: a spin that only waits would spin for ever)."""
     out = subprocess.run(
         [sys.executable, "-c", STOP_PROBE], env={**os.environ, **ros_env}, capture_output=True,
         text=True,

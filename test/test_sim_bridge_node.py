@@ -212,10 +212,10 @@ def test_realtime_mode_holds_the_arm_still_until_the_first_command(processes, pr
 @pytest.mark.timeout(60)
 def test_realtime_mode_starts_physics_on_the_command_it_held_the_arm_with(processes, probe_factory):
     """The gravity compensation of the start pose, answered to every joint state: the arm
-    stays still from the first physics step on. Before the fix, the commands received while
-    the bridge held the arm were spread over the first period by their arrival time, zero
-    torque before them: joint 2 had 0.149 rad/s after it in a realtime demo (kicking the
-    image feature 36 px off before tracking began)."""
+    stays still from the first physics step on. Commands received while the bridge held the
+    arm, spread over the first period by their arrival time with zero torque before them,
+    would kick the arm (in a realtime demo joint 2 at 0.149 rad/s, the image feature 36 px
+    off before tracking began)."""
     hold = [0.0, -0.37770952, -0.08824095]  # g(q0) of config/arm3dof.urdf [N m]
     probe = probe_factory(lambda m: [command(m.header.stamp, hold)])
     proc = processes.node("sim_bridge", *FAST, "-p", "time_mode:=realtime", "-p", "duration:=0.5")
@@ -495,8 +495,8 @@ def test_any_robot_description_through_the_bridge_parameters(
 @pytest.mark.timeout(60)
 def test_realtime_startup_feature_holds_physics_until_a_feature(processes, probe_factory):
     """With startup_feature, commands and a camera subscriber are not enough: physics waits
-    for the vision's first feature (in a realtime demo vision's first frame came 1.7 s after
-    the controller's first command; the target had moved on meanwhile)."""
+    for the vision's first feature (in a realtime demo vision's first frame can come well
+    over a second after the controller's first command, the target moved on meanwhile)."""
     probe = probe_factory(lambda m: [command(m.header.stamp, [0.0, 0.0, 0.0])])
     feature = probe.node.create_publisher(PointStamped, topics.FEATURE, 10)
     proc = processes.node(

@@ -84,14 +84,14 @@ def so101(tmp_path) -> str:
     return str(path)
 
 
-def test_so101_wrist_was_beyond_the_sampled_limit_and_now_is_inside(tmp_path):
-    """The floor alone gave wrist_roll (4.1e-5 kg m²) the gain of 1e-3 kg m²: a per-period
+def test_so101_wrist_with_its_own_inertia_is_inside_the_sampled_limit(tmp_path):
+    """The floor alone would give wrist_roll (4.1e-5 kg m²) the gain of 1e-3 kg m²: a per-period
     gain h·30·1e-3/4.1e-5 ≈ 7.3; derived from its own inertia every mode is below 1."""
     gains, _ = simulate.load_config(None)
     d = load_description(so101(tmp_path), gains.nominal_depth)
     robot = d.robot_model()
     H = robot.mass_matrix(d.q0)
-    assert 0.01 * gains.bandwidth * gains.inertia_floor / H[4, 4] > 2  # the former rule
+    assert 0.01 * gains.bandwidth * gains.inertia_floor / H[4, 4] > 2  # the floor alone: unstable
     ctrl = TrackingController(robot, d.camera(), gains, q_posture=d.q0)
     report = analyse(ctrl, 0.01)
     assert report.mode_loop_gains.max() < 0.6  # measured 0.569 (0.5 + the image term)
@@ -100,9 +100,10 @@ def test_so101_wrist_was_beyond_the_sampled_limit_and_now_is_inside(tmp_path):
     assert {"wrist_roll", "adapt_gain"} <= named
 
 
-def test_so101_tracks_where_it_diverged_in_0_06_s(tmp_path):
-    """Torque alternating sign every period from wrist_roll, ±10 N m in 4-6 periods, before;
-    now it tracks (measured 0.80 px exact over t ≥ 2 s of 4 s, 0.40 px over 10-20 s)."""
+def test_so101_tracks_without_a_torque_reversal_every_period(tmp_path):
+    """With the floor's gain wrist_roll's torque alternates sign every period, ±10 N m in 4-6
+    periods (diverged in 0.06 s); with its own inertia's gain the SO-101 tracks (measured
+    0.80 px exact over t ≥ 2 s of 4 s, 0.40 px over 10-20 s)."""
     gains, _ = simulate.load_config(None)
     settings = simulate.SimSettings(duration=4.0, robot=so101(tmp_path), settle=2.0)
     run = simulate.run(settings, gains)

@@ -1,11 +1,6 @@
-"""Stalls of a whole process (issue 12): the controller or the bridge descheduled for 0.3 s
-(SIGSTOP, 0.3 s wall, SIGCONT of its process group) while the arm tracks the circle.
-
-At a real-time factor of 1 (0.3 s of sim time stalled). On a 2-core AMD EPYC, before the
-nodes' CPU per period was cut (issue 15), the loop at 1x often did not track (6 of 10 runs
-failed) and these tests ran the bridge at 0.5; after the cut, 10 of 10 runs of each passed at
-1x, tracking at 0.22-0.35 px before the stall (33 later runs of the controller stall met a tail
-the bounds below now hold).
+"""Stalls of a whole process: the controller or the bridge descheduled for 0.3 s (SIGSTOP,
+0.3 s wall, SIGCONT of its process group) while the arm tracks the circle, at a real-time
+factor of 1 (0.3 s of sim time stalled).
 
 Time mode: the bridge in ``realtime`` (sim time paced to the wall clock, /clock), the controller
 on its own timer (``sync_inputs: false``, as with a hardware driver). In lockstep a stalled
@@ -17,22 +12,18 @@ goes on where it stopped (it must not jump).
 
 Asserted from the bag: tracking had converged before the stall (image error RMS over the
 last second < 2 px; measured 0.22-0.35 px); in the first second after resume every command
-|τ| ≤ 1.2 |τ_hold(q)|, the hold torque at the recorded q (gravity compensation with the
-recorded φ̂; in lockstep tracking of this circle |τ|/|τ_hold| stays in 0.992–1.008; measured
-after a controller stall 1.033-1.215 in 33 runs of 2026-12-22 (14 on ed8a6e2, 19 after the
-issue-15 changes of that day; the same spread on both), the arm 5-18 px off the target on
-resume as the circle's phase at the stall has it, after a bridge stall 1.009-1.012; before
-the fix of the stall handling 5.6); the image error back below 2 px within 0.35 s of resume
-(measured 0.06-0.27 s after a controller stall, never above it after a bridge stall) and
-staying there. (Of those runs three failed otherwise: twice, once on each tree, the bridge
-stalled with the controller, its log "physics 0.30-0.32 s behind the wall clock", so the
-commands had no gap; once on a check whose output was not kept.) The bridge stalling along is
-Fast DDS's shared-memory transport: a process stopped while it holds the mutex of its own
-port blocks every writer that pushes to it; a stack dump of the bridge 0.12 s into such a
-stall showed its publish of camera_info in ``boost::interprocess::interprocess_mutex::lock``
-under ``SharedMemManager::Port::try_push`` (2026-12-22). The controller test then stalls the
-controller once more (sim time went on less than half the stall: nothing of the controller's
-stall was tested), printing so.
+|τ| ≤ (1 + ``TORQUE_MARGIN``) |τ_hold(q)|, the hold torque at the recorded q (gravity
+compensation with the recorded φ̂; in lockstep tracking of this circle |τ|/|τ_hold| stays in
+0.992–1.008; measured after a controller stall 1.033-1.215, the arm 5-18 px off the target on
+resume as the circle's phase at the stall has it, after a bridge stall 1.009-1.012); the
+image error back below 2 px within 0.35 s of resume (measured 0.06-0.27 s after a controller
+stall, never above it after a bridge stall) and staying there.
+
+The bridge can stall along with the controller: with Fast DDS's shared-memory transport a
+process stopped while it holds the mutex of its own port blocks every writer that pushes to
+it (the bridge's publish of camera_info waits in ``SharedMemManager::Port::try_push``). Sim
+time then goes on less than half the stall and nothing of the controller's stall is tested,
+so the controller test stalls the controller once more, printing so.
 """
 
 from __future__ import annotations
