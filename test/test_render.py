@@ -58,12 +58,7 @@ SETTINGS: dict[str, tuple[str, ...]] = {
         "(section *Accuracy per arm*, 0.5× cell)",
         "run the loop at 1× the bridge",
         "so a 4e-5 kg m² wrist is controlled",
-        "above the 20× issue 15 asks for",
-        "below issue\n  15's 3×",
-        "mostly below, its 2×",
-        "well under the 3× budget",
         "in fragments of 64 kB",
-        "more than two cores give at 3×",
     ),
     "docs/demo.md": (
         "# 12 s circle",
