@@ -18,7 +18,11 @@ says how far the reference itself is from the continuous motion. Errors: the lar
 |q − q_ref| over the samples every 10 ms; cost: CPU time per 1 ms of motion, the best of 3 runs
 (1 for the substepped rule; process time: the machine is shared).
 The closed loop: `vtrack simulate`'s default run (arm3dof, 20 s) with the former plant and this
-one, its RMS image error, and its CPU and wall time.
+one, its RMS image error, and its CPU and wall time. The bridge's Bullet arm with the friction
+taken implicitly (sim_bridge/world.py) and explicitly (the step before): a torque step on
+arm3dof against RK4 at 0.1 ms, gravity compensation of the shipped arms for 1.5 s (drift and
+speed at the end), CPU per physics step (the best of three 0.5 s spans, the step's Python
+around Bullet included).
 """
 
 from __future__ import annotations
@@ -186,6 +190,82 @@ def closed_loop(former) -> list[dict]:
     return rows
 
 
+def explicit_step(arm, model: RobotModel):
+    """The bridge's step with the friction torque given to Bullet explicitly (as before the
+    implicit step): τ − b q̇ − I_a q̈, q̈ from the model's ABA with the friction at q̇."""
+    armature = arm.armature
+    order = arm._to_model
+
+    def step(q: np.ndarray, dq: np.ndarray, tau: np.ndarray):
+        applied = tau - arm.friction * dq
+        if np.any(armature):
+            i = slice(None) if order is None else order
+            acc = model.forward_dynamics(q[i], dq[i], tau[i])
+            applied = applied - armature * (acc if order is None else acc[arm._from_model])
+        arm._torque(forces=applied.tolist())
+        arm._step()
+        return arm.state()
+
+    return step
+
+
+def bullet() -> list[dict]:
+    """The bridge's Bullet arm, friction implicit (World) and explicit: a torque step on
+    arm3dof against RK4 at 0.1 ms, gravity compensation on TIAGo's arm, CPU per step."""
+    from sim_bridge.world import World, WorldConfig
+
+    rows = []
+    for robot in ("arm3dof", "ur5", "panda", "tiago_arm"):
+        d = load_description(robot)
+        for label in ("friction implicit (World)", "friction explicit"):
+            with World(WorldConfig.of(d)) as world:
+                model = world.model
+                if label == "friction explicit":
+                    world.arm.step = explicit_step(world.arm, model)
+                q0 = world.state()[0]
+                if robot == "arm3dof":  # the torque step of test_sim_world
+                    tau = np.array([0.03, -0.42, -0.1])
+                    qs = []
+                    for _ in range(500):
+                        world.step(tau, H)
+                        qs.append(world.state()[0])
+                    error = float(np.abs(np.array(qs) - rk4_step_response(model, q0, tau)).max())
+                    cpu = math.nan
+                else:
+                    cpu = math.inf
+                    for _ in range(3):  # 0.5 s each, the best by CPU
+                        t0 = time.process_time()
+                        for _ in range(50):
+                            world.step(model.gravity(world.state()[0]), PERIOD)
+                        cpu = min(cpu, (time.process_time() - t0) / 500)
+                    error = float(np.abs(world.state()[0] - q0).max())
+                rows.append({"robot": robot, "variant": label, "error_rad": error,
+                             "max_velocity": float(np.abs(world.state()[1]).max()),
+                             "us_per_step": cpu * 1e6})  # fmt: skip
+                print(rows[-1], flush=True)
+    return rows
+
+
+def rk4_step_response(model: RobotModel, q0: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """q every 1 ms over 0.5 s from rest under τ held, RK4 at 0.1 ms (pinocchio's ABA)."""
+    n, h = len(q0), 1e-4
+    x = np.concatenate([q0, np.zeros(n)])
+
+    def f(x):
+        return np.concatenate([x[n:], model.forward_dynamics(x[:n], x[n:], tau)])
+
+    out = []
+    for k in range(5000):
+        k1 = f(x)
+        k2 = f(x + h / 2 * k1)
+        k3 = f(x + h / 2 * k2)
+        k4 = f(x + h * k3)
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        if k % 10 == 9:
+            out.append(x[:n].copy())
+    return np.array(out)
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--former", default="cc5f686", help="commit of the explicit plant")
@@ -195,7 +275,7 @@ def main() -> None:
     run = Run("plant_integrator")
     former = former_plant(args.former)
     data = {"former_commit": args.former, "open_loop": open_loop(former),
-            "closed_loop": closed_loop(former)}  # fmt: skip
+            "closed_loop": closed_loop(former), "bullet": bullet()}  # fmt: skip
     plant_module.GAMMA = 1 - 1 / math.sqrt(2)
     run.write(data)
 

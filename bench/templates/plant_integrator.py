@@ -45,4 +45,25 @@ def render(record: dict) -> str:
         "`vtrack simulate`'s default run (arm3dof, 20 s, `simulate.run` only, the fastest of 3 "
         "runs by CPU time; the reference once) with each plant:"
     )
-    return "\n\n".join([fill(intro), "\n".join(table), fill(loop), "\n".join(closed)])
+    bullet = [
+        "| arm | bridge's Bullet arm | error rad | speed at the end rad/s | CPU µs / step |",
+        "|---|---|---|---|---|",
+    ]
+    for r in d.get("bullet", []):
+        bullet.append(
+            f"| {r['robot']} | {r['variant']} | {sig(r['error_rad'], 2)} | "
+            f"{sig(r['max_velocity'], 2)} | "
+            f"{sig(r['us_per_step'] if r['variant'].endswith('(World)') else None, 3)} |"
+        )
+    bridge = (
+        "The bridge (sim_bridge/world.py, Bullet's semi-implicit Euler at 1 ms) with the "
+        "friction taken at the new velocity (World) and given to Bullet as −b q̇ (the step "
+        "before). arm3dof: a torque step from q0 over 0.5 s, error against RK4 at 0.1 ms; the "
+        "others: gravity compensation from rest for 1.5 s, error the drift from q0 (none is "
+        "the exact motion). CPU: the best of three 0.5 s spans, per physics step, the Python "
+        "around Bullet included (for World only: the explicit step is the bench's stand-in)."
+    )
+    parts = [fill(intro), "\n".join(table), fill(loop), "\n".join(closed)]
+    if d.get("bullet"):
+        parts += [fill(bridge), "\n".join(bullet)]
+    return "\n\n".join(parts)
