@@ -17,8 +17,8 @@ is that substepped rule with steps ≤ 0.1 ms and h λ_max ≤ 0.25; the same wi
 says how far the reference itself is from the continuous motion. Errors: the largest
 |q − q_ref| over the samples every 10 ms; cost: CPU time per 1 ms of motion, the best of 3 runs
 (1 for the substepped rule; process time: the machine is shared).
-The closed loop: `vtrack simulate`'s default run (arm3dof, 20 s) with the former plant and this
-one, its RMS image error, and its CPU and wall time. The bridge's Bullet arm with the friction
+The closed loop: `vtrack simulate`'s default run (arm3dof, 20 s) with the explicit midpoint rule and
+this one, its RMS image error, and its CPU and wall time. The bridge's Bullet arm with the friction
 taken implicitly (sim_bridge/world.py) and explicitly (the step before): a torque step on
 arm3dof against RK4 at 0.1 ms, gravity compensation of the shipped arms for 1.5 s (drift and
 speed at the end), CPU per physics step (the best of three 0.5 s spans, the step's Python
@@ -140,7 +140,7 @@ def open_loop(former) -> list[dict]:
         lam = stiffness(robot, q0)
         ref, _, _ = drive(lambda r=robot, q=q0: Substepped(r, q, 0.25, 1e-4), robot, q0)
         finer, _, _ = drive(lambda r=robot, q=q0: Substepped(r, q, 0.125, 5e-5), robot, q0)
-        methods = {"explicit midpoint (former)": lambda r=robot, q=q0: former.Plant(r, q, H)}
+        methods = {"explicit midpoint": lambda r=robot, q=q0: former.Plant(r, q, H)}
         for label, gamma in ROSENBROCK_GAMMAS.items():
             methods[label] = lambda r=robot, q=q0, g=gamma: _rosenbrock(r, q, g)
         substepped = "explicit midpoint, ⌈h λ_max⌉ substeps"
@@ -170,7 +170,7 @@ def closed_loop(former) -> list[dict]:
     settings = simulate.SimSettings(**sim)
     rows = []
     plant_module.GAMMA = 1 - 1 / math.sqrt(2)
-    cases = (("explicit midpoint (former)", former.Plant, settings, 3),
+    cases = (("explicit midpoint", former.Plant, settings, 3),
              ("Plant", plant_module.Plant, settings, 3),
              ("Plant at 0.1 ms (reference)", plant_module.Plant,
               replace(settings, physics_period=1e-4), 1))  # fmt: skip

@@ -329,7 +329,7 @@ def test_bad_configuration_is_refused():
         World(WorldConfig(q0=(0.0, 0.0)))
 
 
-# --- any robot description (issue 11) -------------------------------------------------------
+# --- any robot description ------------------------------------------------------------------------
 def description_world(robot: str, **changes) -> World:
     """The world of a shipped robot, some of its config fields changed."""
     return World(replace(WorldConfig.of(load_description(robot)), **changes))
@@ -519,7 +519,7 @@ def test_bayer_encoding_keeps_one_colour_per_pixel():
 
 
 def test_armature_emulation_reorders_joints_for_pinocchio():
-    """Arm.step maps Bullet's joint order to the model's for its ABA and back (issue 15); with
+    """Arm.step maps Bullet's joint order to the model's for its ABA and back; with
     an explicit (identity) mapping the step is the one without."""
     with World() as world:
         arm = world.arm

@@ -1,4 +1,4 @@
-"""`vtrack simulate`'s plant and timing options (issues 12, 13): each has the effect it names.
+"""`vtrack simulate`'s plant and timing options: each has the effect it names.
 
 Runs are 1-3 s of simulated time (about 0.2-1 s wall each)."""
 
@@ -59,7 +59,7 @@ def test_a_modelled_delay_is_given_to_the_controller_as_its_prediction():
 
 
 def test_twenty_ms_of_actuation_delay_tracks_with_the_known_delay_predicted():
-    """Issue 12: 20 ms does not diverge (it does with prediction 0, checked here too)."""
+    """20 ms of actuation delay does not diverge (it does with prediction 0, checked here too)."""
     circle = replace(BASE, duration=6.0, settle=3.0, actuation_delay=0.02)
     res = run(circle, GAINS)
     assert res.summary["prediction_s"] == 0.02

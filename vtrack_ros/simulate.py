@@ -6,10 +6,10 @@ noise, quantisation and latency; ẏ, ÿ come from the same rate estimator the R
 The robot (URDF, controlled joints, camera mount, start pose, where the target moves) is a
 robot description (``--robot NAME|FILE.yaml``, :mod:`vtrack_ros.core.description`).
 
-The plant need not be the controller's model (issue 13, :mod:`vtrack_ros.core.perturb`,
+The plant need not be the controller's model (:mod:`vtrack_ros.core.perturb`,
 :mod:`vtrack_ros.core.plant`): its own URDF, seeded per-parameter errors, Coulomb friction and
 stiction, an encoder of finite resolution with the velocity differentiated from it, torque
-noise. Timing (issue 12): each command reaches the plant ``actuation_delay`` + a random
+noise. Timing: each command reaches the plant ``actuation_delay`` + a random
 ``timer_jitter`` after the sample it was computed from, at physics-step resolution, the
 previous command acting until then.
 
@@ -75,7 +75,7 @@ class SimSettings:
     max_image_accel: float = 5000.0
     seed: int = 0
     settle: float = 10.0
-    # the plant that is not the model (issue 13)
+    # a plant that is not the controller's model
     plant_urdf: str = ""  # the plant's own URDF (same joints); default: the controller's
     param_error: float = 0.0  # each plant parameter × (1 ± up to this), seeded (core/perturb)
     coulomb: float = 0.0  # [N m] dry friction of every plant joint while it slides
@@ -85,7 +85,7 @@ class SimSettings:
     velocity_filter_hz: float = 0.0  # first-order low-pass of a differentiated q̇; 0 = none
     torque_noise: float = 0.0  # [N m] σ of the torque error per joint, drawn each period
     x_hat_offset: float = 0.0  # [m] x̂(0) moved this far perpendicular to the first ray
-    # timing (issue 12)
+    # timing: actuation delay, timer jitter, prediction
     actuation_delay: float = 0.0  # [s] from the sample to its command acting on the plant
     timer_jitter: float = 0.0  # [s] each tick's extra delay, uniform in [0, this]
     # [s] the controller's prediction; None: the gains', or, when they give none, the delay
@@ -171,7 +171,7 @@ def x_hat_summary(
 
 
 def known_delay_prediction(gains: Gains, s: SimSettings) -> Gains:
-    """The gains with the prediction this run's controller is given (issue 12).
+    """The gains with the prediction this run's controller is given.
 
     ``s.prediction`` when set; else the gains' own when > 0; else, for a run that models an
     actuation delay, that delay plus half the timer jitter (its mean): the delay is known to
@@ -411,7 +411,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--noise-px", type=float, default=0.0)
     p.add_argument("--quantization-px", type=float, default=0.0)
     p.add_argument("--latency-steps", type=int, default=0)
-    plant = p.add_argument_group("the plant that is not the model (issue 13)")
+    plant = p.add_argument_group("a plant that is not the controller's model")
     plant.add_argument("--plant-urdf", default="", help="the plant's URDF (same joints)")
     plant.add_argument(
         "--param-error", type=float, default=0.0, help="F: each plant parameter × (1 ± ≤ F)"
@@ -430,7 +430,7 @@ def parser() -> argparse.ArgumentParser:
     plant.add_argument(
         "--x-hat-offset", type=float, default=0.0, help="m, x̂(0) off the first measured ray"
     )
-    timing = p.add_argument_group("timing (issue 12)")
+    timing = p.add_argument_group("timing: when each command reaches the plant")
     timing.add_argument(
         "--actuation-delay", type=float, default=0.0, help="s from a sample to its command acting"
     )
