@@ -18,6 +18,7 @@ import argparse
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -26,9 +27,10 @@ import yaml
 from vtrack_ros.core import jacobians as jac
 from vtrack_ros.core.baselines import make_controller
 from vtrack_ros.core.description import DescriptionError, RobotDescription, load_description
-from vtrack_ros.core.gains import ControllerOptions, GainError
+from vtrack_ros.core.gains import ControllerOptions, GainError, Gains
 from vtrack_ros.core.stability import Problem, analyse
 from vtrack_ros.core.trajectories import TrajectorySpec, make_trajectory
+from vtrack_ros.sim_config import SimSettings, load_config
 
 LIMIT_MARGIN = 0.1  # rad: a q0 closer to a limit leaves the target's motion no room
 SINGULAR_RATIO = 0.05  # σ_min/σ_max of D̂/ẑ below this: near a singular pose at q0
@@ -66,14 +68,17 @@ class Findings:
         return f"verdict: {level} ({len(problems)}); fix: {fixes}"
 
 
-def inspect(robot: str | Path, config: str | Path | None = None) -> Findings:
+def inspect(
+    robot: str | Path,
+    config: str | Path | None = None,
+    loaded: tuple[Gains, dict[str, Any]] | None = None,
+) -> Findings:
     """Check the description ``robot`` (a name under config/robots/ or a YAML file) with the
-    controller settings of ``config``; never raises for a bad description (it is refused)."""
-    from vtrack_ros.simulate import SimSettings, load_config  # the settings simulate uses
-
+    controller settings of ``config`` (or ``loaded``, what :func:`load_config` made of it
+    already); never raises for a bad description (it is refused)."""
     out = Findings()
     try:
-        gains, sim = load_config(config)
+        gains, sim = loaded if loaded is not None else load_config(config)
         settings = replace(SimSettings(**sim), robot=str(robot))
     except (ValueError, OSError, yaml.YAMLError) as exc:
         fix = "correct the --config file, or leave --config out for config/controller.yaml"
@@ -315,10 +320,14 @@ def picture(found: Findings, path: Path) -> Path:
     return path
 
 
-def start_warnings(robot: str | Path, config: str | Path | None = None) -> list[str]:
+def start_warnings(
+    robot: str | Path,
+    config: str | Path | None = None,
+    loaded: tuple[Gains, dict[str, Any]] | None = None,
+) -> list[str]:
     """The warnings of check-robot for ``robot`` (one line each, with its fix), for a tool to
     print at start; a refused description is left to the tool's own error."""
-    found = inspect(robot, config)
+    found = inspect(robot, config, loaded)
     return [f"check-robot {p.line()}" for p in found.problems if p.level == "warning"]
 
 
