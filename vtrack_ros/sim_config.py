@@ -54,6 +54,11 @@ class SimSettings:
     velocity_filter_hz: float = 0.0  # first-order low-pass of a differentiated q̇; 0 = none
     torque_noise: float = 0.0  # [N m] σ of the torque error per joint, drawn each period
     x_hat_offset: float = 0.0  # [m] x̂(0) moved this far perpendicular to the first ray
+    # the controller's calibration against the world's (core/camera.py miscalibrated)
+    intrinsics_error: float = 0.0  # the controller's fx, fy × (1 + this)
+    principal_point_offset: float = 0.0  # [px] added to the controller's cx, cy
+    hand_eye_error_deg: float = 0.0  # [°] the controller's hand-eye turned about a fixed axis
+    hand_eye_error_mm: float = 0.0  # [mm] and shifted along it
     # timing: actuation delay, timer jitter, prediction
     actuation_delay: float = 0.0  # [s] from the sample to its command acting on the plant
     timer_jitter: float = 0.0  # [s] each tick's extra delay, uniform in [0, this]

@@ -3,6 +3,8 @@
 The plant integrates the URDF's true dynamics at 1 kHz; the controller runs every control
 period with zero-order hold, seeing an ideal pinhole measurement of the target with optional
 noise, quantisation and latency; ẏ, ÿ come from the same rate estimator the ROS node uses.
+The controller may be told a wrong calibration (intrinsics, principal point, hand-eye:
+:func:`~vtrack_ros.core.camera.miscalibrated`) while the world's camera keeps the true one.
 The robot (URDF, controlled joints, camera mount, start pose, where the target moves) is a
 robot description (``--robot NAME|FILE.yaml``, :mod:`vtrack_ros.core.description`).
 
@@ -34,7 +36,7 @@ import numpy as np
 from vtrack_ros.analysis.metrics import summarize
 from vtrack_ros.check_robot import start_warnings
 from vtrack_ros.core.baselines import make_controller
-from vtrack_ros.core.camera import Camera
+from vtrack_ros.core.camera import Camera, miscalibrated
 from vtrack_ros.core.controller import initial_x_hat
 from vtrack_ros.core.description import load_description
 from vtrack_ros.core.estimators import FeatureRates
@@ -142,19 +144,27 @@ def known_delay_prediction(gains: Gains, s: SimSettings) -> Gains:
 
 
 def run(settings: SimSettings, gains: Gains, camera: Camera | None = None) -> SimResult:
-    """Simulate one closed-loop run; deterministic for given settings (the noise is seeded)."""
+    """Simulate one closed-loop run; deterministic for given settings (the noise is seeded).
+
+    ``camera`` is the world's (default: the description's); the controller gets it as
+    :func:`~vtrack_ros.core.camera.miscalibrated` by the settings' calibration error, and keeps
+    the world's principal point as y_d (the goal is a pixel the user picks, not a calibration).
+    """
     s = settings
     gains = known_delay_prediction(gains, s)
     robot = load_description(s.robot, gains.nominal_depth)
     model = robot.robot_model()  # the controller's
     plant_model = _plant_model(s, model, robot.camera_link)
-    camera = camera or robot.camera()
+    camera = camera or robot.camera()  # the world's: it makes the measurement
+    told = miscalibrated(camera, s.intrinsics_error, s.principal_point_offset,
+                         s.hand_eye_error_deg, s.hand_eye_error_mm)  # fmt: skip
     controller = make_controller(
         model,
-        camera,
+        told,
         gains,
         ControllerOptions(s.controller_type, torque_limit=model.effort_limit),
         phi0=model.phi * s.param_scale,
+        y_d=camera.principal_point,
     )
     q0 = robot.q0 if s.q0 is None else np.array(s.q0, dtype=float)
     if q0.shape != (model.n,):
@@ -201,8 +211,8 @@ def run(settings: SimSettings, gains: Gains, camera: Camera | None = None) -> Si
                 if controller.x_hat is None and (s.depth_scale is not None or s.x_hat_offset):
                     T_e, _ = model.kinematics(q)
                     z0 = gains.nominal_depth if s.depth_scale is None else s.depth_scale * z_true
-                    x0 = initial_x_hat(camera, T_e, rates.latest[1], z0)
-                    controller.reset(off_ray(camera, T_e, x0, s.x_hat_offset))
+                    x0 = initial_x_hat(told, T_e, rates.latest[1], z0)
+                    controller.reset(off_ray(told, T_e, x0, s.x_hat_offset))
                 y, yd, ydd, qdd = rates.at(t, qd, lambda y, q=q: controller.image_jacobian(q, y))
                 if x_hat0_err is None:
                     controller.image_jacobian(q, y)  # x̂(0) on the ray if not set, as step would
@@ -267,6 +277,15 @@ def run(settings: SimSettings, gains: Gains, camera: Camera | None = None) -> Si
         x_hat_offset_m=s.x_hat_offset,
         actuation_delay_s=s.actuation_delay,
         timer_jitter_s=s.timer_jitter,
+        intrinsics_error=s.intrinsics_error,
+        principal_point_offset_px=s.principal_point_offset,
+        hand_eye_error_deg=s.hand_eye_error_deg,
+        hand_eye_error_mm=s.hand_eye_error_mm,
+        camera_world={"K": camera.K.tolist(), "T_ec": camera.T_ec.tolist()},
+        camera_controller={
+            "K": controller.camera.K.tolist(),
+            "T_ec": controller.camera.T_ec.tolist(),
+        },
     )
     return SimResult(summary=summary, **arrays)
 
@@ -346,6 +365,17 @@ def parser() -> argparse.ArgumentParser:
     plant.add_argument(
         "--x-hat-offset", type=float, default=0.0, help="m, x̂(0) off the first measured ray"
     )
+    calib = p.add_argument_group("a calibration the controller is told wrong (the world's kept)")
+    calib.add_argument(
+        "--intrinsics-error", type=float, default=0.0, help="F: the controller's fx, fy × (1 + F)"
+    )
+    calib.add_argument(
+        "--principal-point-offset", type=float, default=0.0, help="px added to its cx, cy"
+    )
+    calib.add_argument(
+        "--hand-eye-error", type=float, nargs=2, default=(0.0, 0.0), metavar=("DEG", "MM"),
+        help="its hand-eye turned DEG about and shifted MM along the optical frame's (1,1,1)/√3",
+    )  # fmt: skip
     timing = p.add_argument_group("timing: when each command reaches the plant")
     timing.add_argument(
         "--actuation-delay", type=float, default=0.0, help="s from a sample to its command acting"
@@ -400,6 +430,10 @@ def main(argv: list[str] | None = None) -> int:
             velocity_filter_hz=args.velocity_filter,
             torque_noise=args.torque_noise,
             x_hat_offset=args.x_hat_offset,
+            intrinsics_error=args.intrinsics_error,
+            principal_point_offset=args.principal_point_offset,
+            hand_eye_error_deg=args.hand_eye_error[0],
+            hand_eye_error_mm=args.hand_eye_error[1],
             actuation_delay=args.actuation_delay,
             timer_jitter=args.timer_jitter,
             prediction=args.prediction,

@@ -113,3 +113,38 @@ def hand_eye_pose(T: np.ndarray | None) -> np.ndarray:
     if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
         raise ValueError("hand-eye transform's rotation is not a rotation matrix")
     return T
+
+
+# The fixed direction of a hand-eye error, in the optical frame: a diagonal touches pan, tilt
+# and roll (and x, y, depth) at once, so no single axis the law is blind or sensitive to is picked
+HAND_EYE_ERROR_AXIS = np.ones(3) / np.sqrt(3.0)
+
+
+def miscalibrated(
+    camera: Camera,
+    intrinsics_error: float = 0.0,
+    principal_point_offset: float = 0.0,
+    hand_eye_deg: float = 0.0,
+    hand_eye_mm: float = 0.0,
+) -> Camera:
+    """``camera`` as a wrong calibration gives it: fx, fy × (1 + ``intrinsics_error``); cx, cy
+    + ``principal_point_offset`` [px]; ``T_ec`` composed with a turn of ``hand_eye_deg`` [°]
+    about HAND_EYE_ERROR_AXIS and a shift of ``hand_eye_mm`` [mm] along it, both in the optical
+    frame (T_ec' = T_ec · ΔT). The image size is kept. Raises ValueError when fx, fy would not
+    stay positive."""
+    fx, fy, cx, cy = camera.K[0, 0], camera.K[1, 1], camera.K[0, 2], camera.K[1, 2]
+    s, o = 1.0 + intrinsics_error, principal_point_offset
+    if not s > 0:
+        raise ValueError(
+            f"intrinsics error {intrinsics_error} leaves no positive focal length: give F > -1"
+        )
+    a = HAND_EYE_ERROR_AXIS
+    angle = np.radians(hand_eye_deg)
+    A = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+    delta = np.eye(4)
+    delta[:3, :3] = np.eye(3) + np.sin(angle) * A + (1.0 - np.cos(angle)) * A @ A  # Rodrigues
+    delta[:3, 3] = a * hand_eye_mm * 1e-3
+    return Camera(
+        intrinsic_matrix(fx * s, fy * s, cx + o, cy + o), camera.width, camera.height,
+        camera.T_ec @ delta,
+    )  # fmt: skip
