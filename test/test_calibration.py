@@ -32,6 +32,11 @@ def test_the_controller_gets_the_error_asked_and_the_world_the_true_camera(tmp_p
     delta = np.linalg.inv(true.T_ec) @ told["T_ec"]  # the error in the optical frame
     assert abs(_turn_deg(delta[:3, :3]) - 3.0) < 1e-9
     assert abs(np.linalg.norm(delta[:3, 3]) - 0.010) < 1e-12
+    axis = np.ones(3) / np.sqrt(3.0)  # the documented direction, in the optical frame
+    W = delta[:3, :3] - delta[:3, :3].T  # 2 sin θ [axis]×
+    w = np.array([W[2, 1], W[0, 2], W[1, 0]])
+    np.testing.assert_allclose(w / np.linalg.norm(w), axis, atol=1e-12)
+    np.testing.assert_allclose(delta[:3, 3], 0.010 * axis, atol=1e-12)
     # the measurement is the true camera's: the logged Δy + y_d is its projection of x
     ts = np.load(tmp_path / "timeseries.npz")
     robot = load_description("arm3dof").robot_model()
@@ -53,3 +58,8 @@ def test_an_intrinsics_error_that_leaves_no_focal_length_is_refused(capsys):
     assert main(["--duration", "0.1", "--intrinsics-error", "-1"]) == 2
     out = capsys.readouterr().out
     assert "intrinsics error -1.0 leaves no positive focal length" in out
+
+
+def test_the_marker_loop_refuses_a_calibration_error_it_would_ignore(capsys):
+    assert main(["--target", "marker", "--duration", "0.1", "--hand-eye-error", "3", "10"]) == 2
+    assert "--target marker takes no --intrinsics-error" in capsys.readouterr().out

@@ -466,10 +466,16 @@ def marker_main(
 ) -> int:
     """`vtrack simulate --target marker`: one run of :func:`run_marker` (the ideal
     measurement of the marker loop: the options of the plant, the timing and the image do
-    not apply to it), its summary printed and with ``--out`` written to summary.json.
+    not apply to it; a calibration error is refused), its summary printed and with ``--out``
+    written to summary.json.
     ``configured``: the config's controller_type, the law when --controller names none."""
     from vtrack_ros.core.marker_loop import MarkerSettings, run_marker
 
+    if args.intrinsics_error or args.principal_point_offset or any(args.hand_eye_error):
+        raise ValueError(
+            "--target marker takes no --intrinsics-error, --principal-point-offset or "
+            "--hand-eye-error: its controller is told the world's camera"
+        )
     laws = {"paper": "paper", "kinematic_ibvs": "ibvs_constant"}
     law = args.controller or configured
     if law not in laws:
