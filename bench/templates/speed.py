@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from templates.fmt import num
+from templates.fmt import fill, num
 
 
 def table(header: list[str], rows: list[list[str]]) -> str:
@@ -18,14 +18,20 @@ def vision(v: dict) -> tuple[str, str]:
     ]  # fmt: skip
     (i50, i99), (t50, t99) = v["callback_to_publish_ms"], v["publish_to_receipt_ms"]
     text = (
-        f"**Vision**, detector per frame (rgb8, red target on texture, noise σ = 5, "
-        f"{v['frames']} frames a row, best of {v['repeat']} runs; window = the node's "
-        "prediction window):\n\n"
+        fill(
+            f"**Vision**, detector per frame (rgb8, red target on texture, noise σ = 5, "
+            f"{v['frames']} frames a row, best of {v['repeat']} runs; window = the node's "
+            "prediction window):"
+        )
+        + "\n\n"
         + table(["image", "target diameter px", "search", "median ms", "p99 ms"], rows)
-        + f"\n\nVision node in-process, 640x400 at 100 Hz for {v['node_seconds']:g} s: "
-        f"{v['features_received']} features of {v['images_sent']} images; callback → publish "
-        f"{i50:.3f} ms median ({i99:.3f} p99), publish → feature received {t50:.3f} ms median "
-        f"({t99:.3f} p99)."
+        + "\n\n"
+        + fill(
+            f"Vision node in-process, 640x400 at 100 Hz for {v['node_seconds']:g} s: "
+            f"{v['features_received']} features of {v['images_sent']} images; callback → "
+            f"publish {i50:.3f} ms median ({i99:.3f} p99), publish → feature received "
+            f"{t50:.3f} ms median ({t99:.3f} p99)."
+        )
     )
     goals = []
     for mode, goal in v["goals_ms"].items():
@@ -52,9 +58,13 @@ def bridge(b: dict) -> tuple[str, str]:
          f"{b['bridge_image_rtf']:.1f} ({b['bridge_image_timeouts']} timeouts)"],
     ]  # fmt: skip
     text = (
-        f"**Bridge** (640x400, 1 kHz physics, 10 ms period; node runs {b['seconds']:g} sim s; "
-        f"fast renderer and the bridge with an image subscriber: best of {b['repeat']} runs):"
-        "\n\n" + table(["what", "value"], rows)
+        fill(
+            f"**Bridge** (640x400, 1 kHz physics, 10 ms period; node runs {b['seconds']:g} sim "
+            f"s; fast renderer and the bridge with an image subscriber: best of {b['repeat']} "
+            "runs):"
+        )
+        + "\n\n"
+        + table(["what", "value"], rows)
     )
     fast, rtf = b["fast_fps"], b["bridge_image_rtf"]
     goal = (
@@ -73,12 +83,14 @@ def demos(d: dict) -> str:
         out = [f"`vtrack demo` (lockstep) wrote no summary (exit {lock['exit']})."]
     else:
         out = [
-            f"**Demo**: `vtrack demo --duration {d['demo_s']:g}` (lockstep, paper controller, "
-            f"0.3 Hz circle; exit {lock['exit']}): real-time factor "
-            f"**{num(s['real_time_factor'])}** ({num(s['run_wall_s'], 1)} s wall for the run, "
-            f"{num(s['startup_wall_s'], 1)} s start-up), image error "
-            f"{num(s['image_error_rms_px'], 3)} px RMS / {num(s['image_error_max_px'])} px max "
-            f"after {num(s['settle_s'], 1)} s, bag complete: {s['recording_complete']}."
+            fill(
+                f"**Demo**: `vtrack demo --duration {d['demo_s']:g}` (lockstep, paper controller, "
+                f"0.3 Hz circle; exit {lock['exit']}): real-time factor "
+                f"**{num(s['real_time_factor'])}** ({num(s['run_wall_s'], 1)} s wall for the run, "
+                f"{num(s['startup_wall_s'], 1)} s start-up), image error "
+                f"{num(s['image_error_rms_px'], 3)} px RMS / {num(s['image_error_max_px'])} px max "
+                f"after {num(s['settle_s'], 1)} s, bag complete: {s['recording_complete']}."
+            )
         ]
     timer, r = rt["timer"], rt["summary"]
     if timer is None:
@@ -93,9 +105,11 @@ def demos(d: dict) -> str:
         stats = [f"{timer[k]:.3f}" for k in ("p50_ms", "p99_ms", "max_ms")] + [str(timer["missed"])]
         out += [
             "",
-            f"Real-time mode, `vtrack demo --realtime --duration {d['jitter_s']:g}` (exit "
-            f"{rt['exit']}; {tracked}): period of the controller's 100 Hz timer over "
-            f"{timer['periods']} periods (/vtrack/timing):",
+            fill(
+                f"Real-time mode, `vtrack demo --realtime --duration {d['jitter_s']:g}` (exit "
+                f"{rt['exit']}; {tracked}): period of the controller's 100 Hz timer over "
+                f"{timer['periods']} periods (/vtrack/timing):"
+            ),
             "",
             table(["p50 ms", "p99 ms", "max ms", "missed periods"], [stats]),
         ]
