@@ -35,11 +35,12 @@ import numpy as np
 import pinocchio as pin
 from results import Run
 
+from vtrack_ros.closed_loop import run
 from vtrack_ros.core.description import load_description
 from vtrack_ros.core.gains import CONTROLLER_TYPES
 from vtrack_ros.core.trajectories import TrajectorySpec
 from vtrack_ros.paths import config_path
-from vtrack_ros.simulate import SimSettings, load_config, run
+from vtrack_ros.sim_config import SimSettings, load_config
 
 CSV = str(config_path("trajectories/wave.csv"))
 # (cell name, factor, changes to the reference settings)

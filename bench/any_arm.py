@@ -3,7 +3,7 @@
     python bench/any_arm.py [--seeds 1-100] [--named all|none|ur5,panda,...] [--workers 2]
                             [--duration 20] [--data-dir docs/data]
 
-Each arm runs `vtrack simulate`'s closed loop (:func:`vtrack_ros.simulate.run`) with the
+Each arm runs `vtrack simulate`'s closed loop (:func:`vtrack_ros.closed_loop.run`) with the
 shipped config/controller.yaml, the default 4 cm, 0.3 Hz circle at 0.45 m along the optical
 axis at q0, for ``--duration`` s: once with the exact model and once with every dynamic
 parameter of the controller's model × 0.5 (``--param-scale 0.5``); the RMS image error over
@@ -38,8 +38,9 @@ sys.path.insert(0, str(ROOT / "test"))  # the arm generator of the test suite
 from arm_factory import generate_arm, write_arm  # noqa: E402
 
 from vtrack_ros.check_robot import inspect  # noqa: E402
+from vtrack_ros.closed_loop import run  # noqa: E402
 from vtrack_ros.core.description import load_description, robots_dir, shipped_robots  # noqa: E402
-from vtrack_ros.simulate import SimSettings, load_config, run  # noqa: E402
+from vtrack_ros.sim_config import SimSettings, load_config  # noqa: E402
 
 LIMITS = {1.0: 1.0, 0.5: 2.0}  # param_scale -> RMS [px] a run must stay within
 

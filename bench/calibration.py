@@ -21,8 +21,8 @@ sys.path.insert(0, str(ROOT))
 
 from results import Run  # noqa: E402
 
+from vtrack_ros.closed_loop import run  # noqa: E402
 from vtrack_ros.sim_config import SimSettings, load_config  # noqa: E402
-from vtrack_ros.simulate import run  # noqa: E402
 
 INTRINSICS = 0.10  # relative focal-length error
 HAND_EYE = (3.0, 10.0)  # [°, mm]

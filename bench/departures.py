@@ -2,7 +2,7 @@
 
     python bench/departures.py [--robot arm3dof [ur5 ...]] [--jobs 2] [--duration 20]
 
-ROS-free (:func:`vtrack_ros.simulate.run`), the 4 cm, 0.3 Hz circle. Rows: the package's
+ROS-free (:func:`vtrack_ros.closed_loop.run`), the 4 cm, 0.3 Hz circle. Rows: the package's
 default (config/controller.yaml); the paper as printed (config/paper_as_printed.yaml); each
 departure switched back to its printed form *alone* on top of the default; and all of them
 at once. Columns: exact parameters; φ̂(0) = 0.5 × the true parameters (``--param-scale 0.5``);
@@ -15,7 +15,7 @@ robot, default → printed per column).
 
 One departure has no setting in `vtrack simulate`: the armature and the viscous friction in
 the controller's model. Its row builds the controller with those entries of φ̂(0) set to 0
-(see :func:`inertial_only`), by handing :func:`~vtrack_ros.simulate.run` a controller
+(see :func:`inertial_only`), by handing :func:`~vtrack_ros.closed_loop.run` a controller
 factory for the length of that run.
 """
 
@@ -33,12 +33,14 @@ from unittest import mock
 import numpy as np
 from results import Run
 
-from vtrack_ros import simulate
+from vtrack_ros import closed_loop
 from vtrack_ros.analysis.metrics import DIVERGE_END_PX
+from vtrack_ros.closed_loop import DIVERGED_PX, run
 from vtrack_ros.core.baselines import make_controller
 from vtrack_ros.core.controller import TrackingController
 from vtrack_ros.core.description import load_description
 from vtrack_ros.paths import config_path
+from vtrack_ros.sim_config import SimSettings, load_config
 
 PRINTED = str(config_path("paper_as_printed.yaml"))
 ROOT = Path(__file__).resolve().parents[1]
@@ -152,7 +154,7 @@ COLUMNS: list[tuple[str, dict]] = [
 
 def inertial_only(names: list[str]):
     """A controller factory (as :func:`~vtrack_ros.core.baselines.make_controller`) for
-    :func:`simulate.run` whose φ̂(0) keeps only the 10 inertial parameters per link of the
+    :func:`closed_loop.run` whose φ̂(0) keeps only the 10 inertial parameters per link of the
     φ̂(0) run gives it (armature, friction and whatever else the model adds after them set to
     0). Those entries still adapt by (33), from the
     floor of their kind (:func:`~vtrack_ros.core.controller.parameter_scales`)."""
@@ -178,25 +180,25 @@ def code_fingerprint() -> str:
 
 def prediction(config: str | None) -> float:
     """The ``prediction`` [s] a config gives."""
-    return simulate.load_config(config)[0].prediction
+    return load_config(config)[0].prediction
 
 
 def one(job: tuple[str, Departure, str, dict, float]) -> dict:
     """One run: robot, row, column name, column settings, duration → its summary."""
     robot, row, column, col_settings, duration = job
-    gains, sim = simulate.load_config(row.config)
+    gains, sim = load_config(row.config)
     gains = gains.with_values(**row.gains)
-    base = simulate.SimSettings(**{**sim, "robot": robot})
+    base = SimSettings(**{**sim, "robot": robot})
     settings = replace(
         base, duration=duration, settle=duration / 2, **{**col_settings, **row.settings}
     )
     t0 = time.perf_counter()
     if row.inertial_only:
         names = load_description(robot).robot_model().phi_names
-        with mock.patch.object(simulate, "make_controller", inertial_only(names)):
-            res = simulate.run(settings, gains)
+        with mock.patch.object(closed_loop, "make_controller", inertial_only(names)):
+            res = run(settings, gains)
     else:
-        res = simulate.run(settings, gains)
+        res = run(settings, gains)
     return {"robot": robot, "row": row.name, "column": column,
             "wall_s": time.perf_counter() - t0, "prediction_s": gains.prediction,
             "peak_px": float(np.linalg.norm(res.dy, axis=1).max()) if len(res.dy) else None,
@@ -226,7 +228,7 @@ def main(argv: list[str] | None = None) -> int:
         "duration_s": args.duration, "settle_s": args.duration / 2, "jobs": args.jobs,
         "code_changed_during_run": code_fingerprint() != code,
         "diverge_end_px": DIVERGE_END_PX,
-        "stop_px": simulate.DIVERGED_PX,
+        "stop_px": DIVERGED_PX,
         "prediction_s": {"config/controller.yaml": prediction(None),
                          "config/paper_as_printed.yaml": prediction(PRINTED)},
         "rows": [{"name": r.name, "printed": r.printed, "package": r.package,

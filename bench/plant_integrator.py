@@ -45,10 +45,11 @@ sys.path.insert(0, str(ROOT / "test"))
 
 from damped_arm import CAMERA, damped_arm_urdf
 
+import vtrack_ros.closed_loop as loop
 import vtrack_ros.core.plant as plant_module
-import vtrack_ros.simulate as simulate
 from vtrack_ros.core.description import load_description, read_urdf
 from vtrack_ros.core.robot import RobotModel
+from vtrack_ros.sim_config import SimSettings, load_config
 
 TIAGO = "package://example-robot-data/robots/tiago_description/robots/tiago_no_hand.urdf"
 DURATION, PERIOD, H = 1.0, 0.01, 1e-3
@@ -166,8 +167,8 @@ def _rosenbrock(robot: RobotModel, q0: np.ndarray, gamma: float) -> plant_module
 
 
 def closed_loop(former) -> list[dict]:
-    gains, sim = simulate.load_config(None)
-    settings = simulate.SimSettings(**sim)
+    gains, sim = load_config(None)
+    settings = SimSettings(**sim)
     rows = []
     plant_module.GAMMA = 1 - 1 / math.sqrt(2)
     cases = (("explicit midpoint", former.Plant, settings, 3),
@@ -175,18 +176,18 @@ def closed_loop(former) -> list[dict]:
              ("Plant at 0.1 ms (reference)", plant_module.Plant,
               replace(settings, physics_period=1e-4), 1))  # fmt: skip
     for label, cls, settings_, repeats in cases:
-        simulate.Plant = cls
+        loop.Plant = cls
         best = None
         for _ in range(repeats):
             t0, w0 = time.process_time(), time.perf_counter()
-            result = simulate.run(settings_, gains)
+            result = loop.run(settings_, gains)
             cpu, wall = time.process_time() - t0, time.perf_counter() - w0
             best = (cpu, wall) if best is None or cpu < best[0] else best
         rms = result.summary["image_error_rms_px"]
         rows.append({"method": label, "rms_px": rms, "cpu_s": best[0], "wall_s": best[1],
                      "duration_s": settings.duration})  # fmt: skip
         print(rows[-1], flush=True)
-    simulate.Plant = plant_module.Plant
+    loop.Plant = plant_module.Plant
     return rows
 
 

@@ -22,7 +22,8 @@ from dataclasses import replace
 
 from results import Run
 
-from vtrack_ros.simulate import SimSettings, load_config, run
+from vtrack_ros.closed_loop import run
+from vtrack_ros.sim_config import SimSettings, load_config
 
 DELAYS = (0.0, 0.005, 0.01, 0.012, 0.015, 0.02)  # s: 0-20 ms, with 12, 15 ms to find the edge
 LATENCIES = (0, 1, 2)  # frames (control periods)

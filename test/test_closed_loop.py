@@ -10,7 +10,8 @@ import pytest
 
 from vtrack_ros import simulate
 from vtrack_ros.core.trajectories import TrajectorySpec
-from vtrack_ros.simulate import SimSettings, load_config
+from vtrack_ros.paths import config_path
+from vtrack_ros.sim_config import SimSettings, load_config
 
 GAINS, SIM = load_config(None)  # the shipped config/controller.yaml
 
@@ -115,7 +116,7 @@ def test_simulate_command_takes_a_robot_file(tmp_path, capsys):
     """--robot FILE.yaml: here the arm3dof turned 0.1 rad, the target on its optical axis."""
     robot = tmp_path / "turned.yaml"
     robot.write_text(
-        f"urdf: {simulate.config_path('arm3dof.urdf')}\n"
+        f"urdf: {config_path('arm3dof.urdf')}\n"
         "camera_link: camera_optical_frame\nq0: [0.1, 0.0, 0.0]\n"
     )
     code = simulate.main(

@@ -9,11 +9,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from vtrack_ros.closed_loop import run
 from vtrack_ros.core.controller import parameter_scales
 from vtrack_ros.core.physical import PhysicalSet
 from vtrack_ros.core.robot import RobotModel
 from vtrack_ros.paths import config_path
-from vtrack_ros.simulate import SimSettings, load_config, run
+from vtrack_ros.sim_config import SimSettings, load_config
 
 URDF = config_path("arm3dof.urdf")
 FRAME = "camera_optical_frame"

@@ -17,8 +17,9 @@ import numpy as np
 import pytest
 from arm_factory import FAMILIES, generate_arm, write_arm
 
+from vtrack_ros.closed_loop import run
 from vtrack_ros.core.description import load_description
-from vtrack_ros.simulate import SimSettings, load_config, run
+from vtrack_ros.sim_config import SimSettings, load_config
 
 # RMS [px] over t ≥ 2 s of 4 s, exact model, as measured (seed: family, RMS)
 TRACKED = {2: 0.491, 3: 0.609, 5: 0.262, 6: 0.224}  # hobby5, ur, iiwa, franka
