@@ -15,6 +15,7 @@ setup(
         "vtrack_ros.vision",
         "vtrack_ros.nodes",
         "vtrack_ros.analysis",
+        "vtrack_ros.commands",
         "sim_bridge",
     ],
     data_files=[

@@ -37,8 +37,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "test"))  # the arm generator of the test suite
 from arm_factory import generate_arm, write_arm  # noqa: E402
 
-from vtrack_ros.check_robot import inspect  # noqa: E402
 from vtrack_ros.closed_loop import run  # noqa: E402
+from vtrack_ros.commands.check_robot import inspect  # noqa: E402
 from vtrack_ros.core.description import load_description, robots_dir, shipped_robots  # noqa: E402
 from vtrack_ros.sim_config import SimSettings, load_config  # noqa: E402
 

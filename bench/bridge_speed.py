@@ -29,8 +29,8 @@ sys.path.insert(0, str(ROOT))
 import yaml  # noqa: E402
 
 from sim_bridge.world import ImageOptions, World, WorldConfig  # noqa: E402
+from vtrack_ros.commands.demo_params import robot_parameters  # noqa: E402
 from vtrack_ros.core.description import load_description  # noqa: E402
-from vtrack_ros.demo_params import robot_parameters  # noqa: E402
 from vtrack_ros.nodes.runtime import use_default_dds_profile  # noqa: E402
 
 warnings.filterwarnings("ignore", message="link .* URDF inertia")

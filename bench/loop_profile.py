@@ -282,7 +282,7 @@ def run_data(r: dict) -> dict:
 def simulate_child(runs: int) -> int:
     """``--simulate-child N``: N timed loops of ``vtrack simulate`` (defaults) of the tree that
     comes first on sys.path (PYTHONPATH); one JSON line per run on stdout."""
-    from vtrack_ros import simulate
+    from vtrack_ros.commands import simulate
 
     loop, out = simulate.run, sys.stdout
 
@@ -316,7 +316,7 @@ def simulate_runs(tree: Path) -> dict:
 def simulate_split() -> list[tuple[str, float]]:
     """Own time share per module of one ``vtrack simulate`` loop of this tree under cProfile:
     the twelve largest, as (module, fraction of the total)."""
-    from vtrack_ros import simulate
+    from vtrack_ros.commands import simulate
 
     gains, sim = simulate.load_config(None)
     profile = cProfile.Profile()

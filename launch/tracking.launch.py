@@ -26,9 +26,9 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from launch import LaunchDescription
+from vtrack_ros.commands.demo_params import robot_parameters
 from vtrack_ros.core.description import load_description
 from vtrack_ros.core.trajectories import KINDS
-from vtrack_ros.demo_params import robot_parameters
 
 PACKAGE = "vtrack_ros"
 # FASTRTPS_DEFAULT_PROFILES_FILE: 768 kB frames at 100 Hz need the larger shm segment

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from vtrack_ros.demo_nodes import child_setup
+from vtrack_ros.commands.demo_nodes import child_setup
 from vtrack_ros.nodes.runtime import use_default_dds_profile
 
 ROOT = Path(__file__).resolve().parent.parent

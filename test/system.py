@@ -26,9 +26,9 @@ from rosgraph_msgs.msg import Clock
 
 from vtrack_ros import topics
 from vtrack_ros.analysis.bag import Recording, load
+from vtrack_ros.commands.demo_nodes import missing_for_start
+from vtrack_ros.commands.demo_params import realtime_nice
 from vtrack_ros.core.robot import RobotModel
-from vtrack_ros.demo_nodes import missing_for_start
-from vtrack_ros.demo_params import realtime_nice
 from vtrack_ros.nodes.runtime import seconds
 from vtrack_ros.paths import config_path
 

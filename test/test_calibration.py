@@ -7,8 +7,8 @@ import json
 
 import numpy as np
 
+from vtrack_ros.commands.simulate import main
 from vtrack_ros.core.description import load_description
-from vtrack_ros.simulate import main
 
 
 def _turn_deg(R: np.ndarray) -> float:

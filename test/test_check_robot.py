@@ -17,7 +17,7 @@ import pytest
 import yaml
 from matplotlib.image import imread
 
-from vtrack_ros import check_robot, simulate
+from vtrack_ros.commands import check_robot, simulate
 from vtrack_ros.core.description import load_description
 
 

@@ -8,7 +8,7 @@ from functools import cache
 import numpy as np
 import pytest
 
-from vtrack_ros import simulate
+from vtrack_ros.commands import simulate
 from vtrack_ros.core.trajectories import TrajectorySpec
 from vtrack_ros.paths import config_path
 from vtrack_ros.sim_config import SimSettings, load_config

@@ -16,7 +16,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from vtrack_ros import simulate
+from vtrack_ros.commands import simulate
 from vtrack_ros.core import jacobians as jac
 from vtrack_ros.core.baselines import make_controller
 from vtrack_ros.core.camera import Camera

@@ -26,10 +26,8 @@ from rosgraph_msgs.msg import Clock
 
 from vtrack_ros import topics
 from vtrack_ros.analysis.bag import Recording, Series
-from vtrack_ros.core.description import load_description
-from vtrack_ros.core.trajectories import TrajectorySpec, make_trajectory
-from vtrack_ros.demo import EXIT_INTERRUPTED, EXIT_USAGE
-from vtrack_ros.demo_nodes import (
+from vtrack_ros.commands.demo import EXIT_INTERRUPTED, EXIT_USAGE
+from vtrack_ros.commands.demo_nodes import (
     AUTOGROUP,
     Monitor,
     autogroup_nice,
@@ -37,8 +35,10 @@ from vtrack_ros.demo_nodes import (
     free_domain,
     priority_missing,
 )
-from vtrack_ros.demo_params import REALTIME_NICE, realtime_nice
-from vtrack_ros.demo_results import joint_limit_excess
+from vtrack_ros.commands.demo_params import REALTIME_NICE, realtime_nice
+from vtrack_ros.commands.demo_results import joint_limit_excess
+from vtrack_ros.core.description import load_description
+from vtrack_ros.core.trajectories import TrajectorySpec, make_trajectory
 from vtrack_ros.nodes.runtime import seconds
 from vtrack_ros.paths import config_path
 

@@ -333,7 +333,7 @@ def test_demo_reports_a_lost_target_as_a_span_and_fails_only_if_it_stays_lost(
     again and exits 0. The same target that never comes back: diverged, exit 1."""
     from test_demo import demo, finish
 
-    from vtrack_ros.demo import EXIT_DIVERGED, EXIT_OK
+    from vtrack_ros.commands.demo import EXIT_DIVERGED, EXIT_OK
 
     rows = OUTRUN if comes_back else OUTRUN[:3]
     csv = offsets_csv(tmp_path / "outrun.csv", rows)

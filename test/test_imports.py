@@ -67,5 +67,5 @@ def test_the_cycle_finder_finds_a_circle_through_a_deferred_import():
 
 def test_no_import_circle_in_the_package():
     edges = graph()
-    assert edges.get("vtrack_ros.simulate")  # the graph is read, not empty
+    assert edges.get("vtrack_ros.commands.simulate")  # the graph is read, not empty
     assert cycle(edges) is None, " -> ".join(cycle(edges) or [])

@@ -9,7 +9,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vtrack_ros import simulate, topics
+from vtrack_ros import topics
+from vtrack_ros.commands import simulate
 from vtrack_ros.core.trajectories import TrajectorySpec
 from vtrack_ros.nodes.runtime import seconds
 from vtrack_ros.paths import config_path

@@ -326,7 +326,7 @@ def test_closed_loop_holds_the_marker_and_beats_kinematic_ibvs():
 def test_vtrack_simulate_runs_the_marker_target(capsys, tmp_path):
     """`vtrack simulate --target marker` runs the marker loop and prints its errors; a law the
     marker loop does not have is refused in one line."""
-    from vtrack_ros.simulate import main
+    from vtrack_ros.commands.simulate import main
 
     argv = ["--robot", "ur5", "--target", "marker", "--trajectory", "approach"]
     assert main([*argv, "--duration", "1.5", "--out", str(tmp_path)]) == 0

@@ -124,7 +124,7 @@ def test_demo_double_ctrl_c_leaves_a_finalised_bag(processes, tmp_path: Path) ->
     in sessions of their own): exit 130 and a bag closed by the recorder, not killed."""
     from test_demo import demo, finish, wait_for_sim_time
 
-    from vtrack_ros.demo import EXIT_INTERRUPTED
+    from vtrack_ros.commands.demo import EXIT_INTERRUPTED
 
     out = tmp_path / "run"
     proc = demo(processes, out, "--duration", "60")

@@ -22,10 +22,10 @@ from sim_bridge.node import SimBridge
 from sim_bridge.pacing import Pacer
 from sim_bridge.world import World
 from vtrack_ros import topics
+from vtrack_ros.commands.demo_params import robot_parameters
 from vtrack_ros.core.description import load_description
 from vtrack_ros.core.plant import Actuator
 from vtrack_ros.core.trajectories import TrajectorySpec, make_trajectory
-from vtrack_ros.demo_params import robot_parameters
 from vtrack_ros.nodes.runtime import seconds
 
 pytestmark = pytest.mark.ros

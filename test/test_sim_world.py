@@ -18,12 +18,12 @@ from sim_bridge.params import PARAMS as BRIDGE_PARAMS
 from sim_bridge.params import make_world, world_config
 from sim_bridge.render import DiscRenderer, encode, gl_projection, sphere_coverage
 from sim_bridge.world import ImageOptions, World, WorldConfig
+from vtrack_ros.commands.demo_params import robot_parameters
 from vtrack_ros.core.camera import Camera
 from vtrack_ros.core.description import load_description
 from vtrack_ros.core.plant import PlantError
 from vtrack_ros.core.robot import ModelError, RobotModel
 from vtrack_ros.core.trajectories import TrajectorySpec, make_trajectory
-from vtrack_ros.demo_params import robot_parameters
 from vtrack_ros.nodes.controller_params import PARAMS as CONTROLLER_PARAMS
 from vtrack_ros.nodes.controller_params import load_robot
 from vtrack_ros.nodes.params import ParameterError

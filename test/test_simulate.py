@@ -12,13 +12,13 @@ import numpy as np
 import pytest
 
 from vtrack_ros.closed_loop import known_delay_prediction, run
+from vtrack_ros.commands.simulate import main
 from vtrack_ros.core.controller import TrackingController
 from vtrack_ros.core.description import load_description
 from vtrack_ros.core.robot import RobotModel
 from vtrack_ros.core.trajectories import TrajectorySpec
 from vtrack_ros.paths import config_path
 from vtrack_ros.sim_config import SimSettings, load_config
-from vtrack_ros.simulate import main
 
 GAINS, SIM = load_config(None)
 BASE = replace(SimSettings(**SIM), duration=1.0, settle=0.5, depth_scale=1.0)

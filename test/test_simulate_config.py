@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from vtrack_ros import simulate
+from vtrack_ros.commands import simulate
 from vtrack_ros.nodes import describe
 from vtrack_ros.nodes.controller_params import PARAMS
 
@@ -77,7 +77,7 @@ def test_the_shipped_config_loads_silently(capsys) -> None:
 def test_simulate_and_the_parameter_spec_load_without_ros() -> None:
     """The spec the node declares is read by `vtrack simulate` without importing rclpy."""
     code = (
-        "import sys, vtrack_ros.simulate, vtrack_ros.nodes.controller_params\n"
+        "import sys, vtrack_ros.commands.simulate, vtrack_ros.nodes.controller_params\n"
         "print(sorted(m for m in sys.modules if m.split('.')[0] in ('rclpy', 'rcl_interfaces')))"
     )
     root = Path(__file__).resolve().parent.parent

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from arm_factory import write_arm
 
-from vtrack_ros import simulate
+from vtrack_ros.commands import simulate
 from vtrack_ros.core.controller import TrackingController
 from vtrack_ros.core.description import load_description
 from vtrack_ros.core.gains import (

@@ -39,7 +39,7 @@ from system import PERIOD, System, hold_torque
 
 from vtrack_ros.analysis.bag import Recording
 from vtrack_ros.analysis.metrics import error_norm
-from vtrack_ros.demo_params import realtime_parameters
+from vtrack_ros.commands.demo_params import realtime_parameters
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 STALL = 0.3  # wall s

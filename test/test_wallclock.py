@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from vtrack_ros.demo import EXIT_OK, EXIT_USAGE, main, parser
-from vtrack_ros.demo_params import node_parameters
+from vtrack_ros.commands.demo import EXIT_OK, EXIT_USAGE, main, parser
+from vtrack_ros.commands.demo_params import node_parameters
 
 NODES = ("sim_bridge", "vision", "controller", "recorder")
 

@@ -12,9 +12,12 @@ import sys
 
 # subcommand -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
-    "simulate": ("vtrack_ros.simulate", "ROS-free closed-loop simulation of the arm"),
-    "check-robot": ("vtrack_ros.check_robot", "what the tools make of a robot description"),
-    "demo": ("vtrack_ros.demo", "bridge + vision + controller + recorder over ROS 2"),
+    "simulate": ("vtrack_ros.commands.simulate", "ROS-free closed-loop simulation of the arm"),
+    "check-robot": (
+        "vtrack_ros.commands.check_robot",
+        "what the tools make of a robot description",
+    ),
+    "demo": ("vtrack_ros.commands.demo", "bridge + vision + controller + recorder over ROS 2"),
     "plot": ("vtrack_ros.analysis.plot", "figure in the manner of the paper's Fig. 3 from a bag"),
     "report": ("vtrack_ros.analysis.report", "metrics of a recorded bag"),
     "video": ("vtrack_ros.analysis.video", "the camera's view of a bag as MP4 or GIF"),

@@ -1,4 +1,5 @@
-"""The processes of ``vtrack demo`` and its own ROS node (:mod:`vtrack_ros.demo` runs them).
+"""The processes of ``vtrack demo`` and its own ROS node (:mod:`vtrack_ros.commands.demo`
+runs them).
 
 Each node runs as its own process in a process group of its own, with its output in a log
 file; :func:`stop_all` stops them group by group. :class:`Monitor` watches a run (sim time,

@@ -4,8 +4,8 @@ Start-up, so that neither the bag nor the controller misses the first periods: t
 (subscribed to the package's topics from its start), vision and the controller start first;
 the bridge starts once the recorder has matched every publisher there is and vision and the
 controller are subscribed to their inputs; it begins period 0 as soon as it sees the controller.
-The processes and the demo's own node are :mod:`vtrack_ros.demo_nodes`; what the run observed
-comes back as a :class:`~vtrack_ros.demo_results.RunResult`.
+The processes and the demo's own node are :mod:`vtrack_ros.commands.demo_nodes`; what the
+run observed comes back as a :class:`~vtrack_ros.commands.demo_results.RunResult`.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 from rich.progress import BarColumn, Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
 
-from vtrack_ros.demo_nodes import (
+from vtrack_ros.commands.demo_nodes import (
     DemoError,
     Monitor,
     NodeProcess,
@@ -33,8 +33,8 @@ from vtrack_ros.demo_nodes import (
     ros_environment,
     stop_all,
 )
-from vtrack_ros.demo_params import paced, realtime_nice
-from vtrack_ros.demo_results import RunResult
+from vtrack_ros.commands.demo_params import paced, realtime_nice
+from vtrack_ros.commands.demo_results import RunResult
 from vtrack_ros.nodes.runtime import use_default_dds_profile
 
 START_ORDER = ("recorder", "vision", "controller")  # the bridge follows once they are ready

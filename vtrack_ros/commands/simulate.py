@@ -14,8 +14,8 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from vtrack_ros.check_robot import start_warnings
 from vtrack_ros.closed_loop import X_HAT_CONVERGED_M, run
+from vtrack_ros.commands.check_robot import start_warnings
 from vtrack_ros.core.gains import CONTROLLER_TYPES, Gains
 from vtrack_ros.core.plant import JointSensor
 from vtrack_ros.core.trajectories import TrajectorySpec, make_trajectory

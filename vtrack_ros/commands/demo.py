@@ -18,10 +18,10 @@ a real arm), the controller on its own timer. ``--thread-priority P`` runs the l
 (controller, vision) at ``thread_priority`` P (SCHED_FIFO where permitted), in any mode.
 ``--robot NAME|FILE.yaml`` hands a robot description (:mod:`vtrack_ros.core.description`) to
 the bridge and the controller as their own parameters
-(:func:`~vtrack_ros.demo_params.robot_parameters`); without it the config files' arm runs
+(:func:`~vtrack_ros.commands.demo_params.robot_parameters`); without it the config files' arm runs
 (arm3dof).
 
-The nodes start in the order :mod:`vtrack_ros.demo_session` gives. The run ends when the
+The nodes start in the order :mod:`vtrack_ros.commands.demo_session` gives. The run ends when the
 bridge reaches ``--duration`` (or on Ctrl-C / SIGTERM): the bridge first, then the controller
 and vision, the recorder last (it finalises the bag); each gets SIGINT to its process group,
 SIGKILL after a timeout (or at a third Ctrl-C; a second one
@@ -49,12 +49,12 @@ from pathlib import Path
 
 import yaml
 
-from vtrack_ros.check_robot import start_warnings
+from vtrack_ros.commands.check_robot import start_warnings
+from vtrack_ros.commands.demo_params import nested, node_parameters, paced, parameter_files
+from vtrack_ros.commands.demo_results import write_results
+from vtrack_ros.commands.demo_session import Session, StopRequest
 from vtrack_ros.core.gains import CONTROLLER_TYPES
 from vtrack_ros.core.trajectories import KINDS
-from vtrack_ros.demo_params import nested, node_parameters, paced, parameter_files
-from vtrack_ros.demo_results import write_results
-from vtrack_ros.demo_session import Session, StopRequest
 from vtrack_ros.nodes import recorder_node
 
 EXIT_OK, EXIT_DIVERGED, EXIT_USAGE, EXIT_NODE, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
