@@ -15,9 +15,10 @@ def render(record: dict) -> str:
         f"| departure | the paper prints | the package does | {' | '.join(d['columns'])} |",
         "|" + "---|" * (3 + len(d["columns"])),
     ]
-    for row in d["rows"]:
-        if row["kind"] == "default":
-            continue
+    order = {"departure": 0, "printed": 1, "all": 2}  # each departure alone, then together
+    for row in sorted(
+        (r for r in d["rows"] if r["kind"] != "default"), key=lambda r: order[r["kind"]]
+    ):
         effect = " | ".join(
             f"{cell(by[(robot, default, c)], True)} → {cell(by[(robot, row['name'], c)], True)}"
             for c in d["columns"]
