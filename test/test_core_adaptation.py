@@ -150,7 +150,7 @@ def test_no_adaptation_while_the_torque_saturates(robot):
 
 def test_a_deferred_step_sends_the_same_torque_and_finishes_to_the_same_state(robot):
     """step(deferred=True) gives the torque before x̂ and φ̂ are integrated (a node sends it
-    first, issue 15); finish() then, or the next step or hold, integrates them: the same
+    first); finish() then, or the next step or hold, integrates them: the same
     torques and states as plain steps, bit for bit (a step left unfinished every 4th, a hold
     after the 17th)."""
     plain, deferred = (TrackingController(robot, Camera.paper(), Gains()) for _ in range(2))
@@ -220,8 +220,8 @@ def test_membership_shortcut_agrees_with_the_eigenvalues(robot):
 
 def test_the_active_set_method_finds_the_exhaustive_searchs_multipliers():
     """The projection's small programme (min ½ μᵀQμ − rᵀμ, μ ≥ 0, Q = G Gᵀ of unit rows): the
-    Lawson-Hanson active-set method that replaced the search over all 2^k active sets (up to
-    30 ms a control step when φ̂ pressed against C) gives the same μ, on random programmes of
+    Lawson-Hanson active-set method gives the same μ as the search over all 2^k active sets
+    (too slow for a control step when φ̂ presses against C), on random programmes of
     the projection's size (k ≤ 7 cuts in 10 dimensions), some with dependent rows. The KKT
     conditions are checked here, not by the solvers."""
     rng = np.random.default_rng(5)
@@ -242,3 +242,15 @@ def test_the_active_set_method_finds_the_exhaustive_searchs_multipliers():
             continue
         # the point (Gᵀμ) is unique even where μ is not (dependent rows)
         np.testing.assert_allclose(G.T @ fast, G.T @ slow, atol=1e-9)  # measured <= 4.4e-16
+
+
+def test_new_gains_at_run_time_keep_the_adaptation(robot):
+    """set_gains on a controller whose posture is known (a parameter changed while it runs)
+    derives K5⁻¹ again: the same gains give the same K5⁻¹, a doubled γ twice it."""
+    ctrl = TrackingController(robot, Camera.paper(), Gains(), q_posture=np.zeros(robot.n))
+    before = ctrl.Gamma.copy()
+    assert np.all(before > 0)
+    ctrl.set_gains(Gains())
+    np.testing.assert_array_equal(ctrl.Gamma, before)
+    ctrl.set_gains(Gains(adapt_gain=2 * Gains().adapt_gain))
+    np.testing.assert_allclose(ctrl.Gamma, 2 * before, rtol=1e-15)
