@@ -315,8 +315,8 @@ def test_an_autogroup_file_without_a_nice_value_is_no_autogroup() -> None:
 
 def test_in_realtime_the_simulator_yields_to_the_loop() -> None:
     """The bridge asks for 10 nice levels below what the loop got: 0 beside a loop at -10, 10
-    beside one that could not be raised (a 2-core AMD EPYC starved the vision node for 0.1 s
-    at a time with the bridge at the loop's priority); others keep 0."""
+    beside one that could not be raised (a bridge at the loop's priority starves the vision
+    node on two cores); others keep 0."""
     assert realtime_nice("vision", 0) == realtime_nice("controller", 0) == REALTIME_NICE < 0
     assert realtime_nice("sim_bridge", -10) == 0
     assert realtime_nice("sim_bridge", 0) == 10
@@ -337,9 +337,9 @@ def test_a_real_time_factor_needs_realtime_and_a_value_up_to_1(args, tmp_path: P
 
 @pytest.mark.timeout(30)
 def test_the_monitor_reads_the_newest_image_error_at_its_reception_time(context) -> None:
-    """The demo's monitor takes image errors when it polls, not by a callback each (issue 15:
-    1.18 -> 0.31 ms of its CPU per period), and times each by its reception: a sample taken
-    0.5 s after it came still counts where it came. Two errors 1 sim s apart, published 0.3
+    """The demo's monitor takes image errors when it polls, not by a callback each (a
+    callback per sample costs the demo's process CPU every period), and times each by its
+    reception: a sample taken 0.5 s after it came still counts where it came. Two errors 1 sim s apart, published 0.3
     wall s apart, are a real-time factor of 1/0.3 whatever the poll times (0.05 s, 0.5 s)."""
     from geometry_msgs.msg import Vector3Stamped
     from rclpy.node import Node

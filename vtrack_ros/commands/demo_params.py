@@ -61,7 +61,7 @@ def trajectory_parameters(name: str, relative: bool) -> dict[str, Any]:
 
 
 def robot_parameters(robot: RobotDescription) -> dict[str, dict[str, Any]]:
-    """A robot description as the bridge's and the controller's own parameters (issue 11):
+    """A robot description as the bridge's and the controller's own parameters:
     the same URDF, controlled joints and camera mount for both; the start pose and where the
     target moves for the bridge (the controller's posture is the first joint state)."""
 
@@ -98,8 +98,8 @@ REALTIME_NICE = -10
 # The simulator runs SIM_YIELD nice levels below the loop (nice 0 beside a loop at -10, 10
 # when the loop could not be raised: lowering needs no privilege). Where the machine cannot
 # run the loop and the simulation at 1x, the bridge falls behind the wall clock and slows
-# down (its pacing), instead of taking the CPU from the vision node: on a 2-core AMD EPYC,
-# with the bridge at the loop's priority, the vision node got no CPU for 0.1 s at a time.
+# down (its pacing), instead of taking the CPU from the vision node, which a bridge at the
+# loop's priority starves on two cores.
 SIM_YIELD = 10
 
 
