@@ -339,8 +339,9 @@ def test_a_real_time_factor_needs_realtime_and_a_value_up_to_1(args, tmp_path: P
 def test_the_monitor_reads_the_newest_image_error_at_its_reception_time(context) -> None:
     """The demo's monitor takes image errors when it polls, not by a callback each (a
     callback per sample costs the demo's process CPU every period), and times each by its
-    reception: a sample taken 0.5 s after it came still counts where it came. Two errors 1 sim s apart, published 0.3
-    wall s apart, are a real-time factor of 1/0.3 whatever the poll times (0.05 s, 0.5 s)."""
+    reception: a sample taken 0.5 s after it came still counts where it came. Two errors 1
+    sim s apart, published 0.3 wall s apart, are a real-time factor of 1/0.3 whatever the
+    poll times (0.05 s, 0.5 s)."""
     from geometry_msgs.msg import Vector3Stamped
     from rclpy.node import Node
     from rclpy.qos import QoSProfile, ReliabilityPolicy
