@@ -31,7 +31,7 @@ controller:
     boundary: 0.05
     K4: 5.0
     prediction: 0.0                   # s: your actuation delay (see above)
-    adapt_gain: 4.0                   # K5⁻¹ = adapt_gain · diag(scale²) / mean joint inertia
+    adapt_gain: 4.0                   # K5⁻¹ = adapt_gain · diag(scale²) / inertia acted on
     accel_weight: 1.0
     pinv_damping: 1.0
     phi_bound: 10.0

@@ -246,11 +246,15 @@ def test_the_active_set_method_finds_the_exhaustive_searchs_multipliers():
 
 def test_new_gains_at_run_time_keep_the_adaptation(robot):
     """set_gains on a controller whose posture is known (a parameter changed while it runs)
-    derives K5⁻¹ again: the same gains give the same K5⁻¹, a doubled γ twice it."""
+    derives K5⁻¹ again: the same gains give the same K5⁻¹, a doubled γ twice it where no
+    link is raised to the loop's floor at rest (core.gains.adaptation_gain), more than the
+    same where one is."""
     ctrl = TrackingController(robot, Camera.paper(), Gains(), q_posture=np.zeros(robot.n))
     before = ctrl.Gamma.copy()
     assert np.all(before > 0)
     ctrl.set_gains(Gains())
     np.testing.assert_array_equal(ctrl.Gamma, before)
     ctrl.set_gains(Gains(adapt_gain=2 * Gains().adapt_gain))
-    np.testing.assert_allclose(ctrl.Gamma, 2 * before, rtol=1e-15)
+    ratio = ctrl.Gamma / before
+    assert np.all((ratio > 1 - 1e-12) & (ratio < 2 + 1e-12))
+    assert np.count_nonzero(np.isclose(ratio, 2, rtol=1e-12)) > 0  # the joints' and a link's

@@ -18,7 +18,7 @@ import pytest
 from vtrack_ros.core import jacobians as jac
 from vtrack_ros.core.camera import Camera
 from vtrack_ros.core.controller import TrackingController, parameter_scales
-from vtrack_ros.core.gains import Gains
+from vtrack_ros.core.gains import REST_RAISE, Gains
 from vtrack_ros.core.robot import COULOMB_EPS, RobotModel
 from vtrack_ros.paths import config_path
 
@@ -174,11 +174,21 @@ LAM = 20.0
 ADAPT = 8.4  # γ
 
 
-def adaptation_gain(robot: RobotModel, phi0: np.ndarray) -> np.ndarray:
-    """K5⁻¹ (n_phi,) as documented (Gains): γ scale² / h̄, h̄ the mean diagonal of H(Q0)
-    (floored at 1e-3 kg m²)."""
-    h_bar = np.mean(np.maximum(np.diag(mass_matrix(robot.model, Q0)), 1e-3))
-    return ADAPT * parameter_scales(robot.phi_names, phi0) ** 2 / h_bar
+def adaptation_gain(robot: RobotModel, phi0: np.ndarray, used: np.ndarray) -> np.ndarray:
+    """K5⁻¹ (n_phi,) as documented (Gains, core.gains.adaptation_gain), checked against the
+    controller's ``used``: γ scale² / h̄, h̄ the mean diagonal of H(Q0) (floored at 1e-3 kg m²),
+    a joint's armature and viscous friction over its own H_kk instead, each link's body
+    parameters raised by one factor in [1, REST_RAISE]; returns ``used``."""
+    n = robot.n
+    inertia = np.maximum(np.diag(mass_matrix(robot.model, Q0)), 1e-3)
+    base = ADAPT * parameter_scales(robot.phi_names, phi0) ** 2 / np.mean(inertia)
+    joint = base[10 * n :].copy()
+    joint[: 2 * n] *= np.tile(np.mean(inertia) / inertia, 2)
+    assert used[10 * n :] == pytest.approx(joint, rel=1e-9)
+    raised = (used[: 10 * n] / base[: 10 * n]).reshape(n, 10)
+    assert np.allclose(raised, raised[:, :1]) and np.all(raised >= 1 - 1e-12)
+    assert np.all(raised <= REST_RAISE * (1 + 1e-12))
+    return used
 
 
 def least_pseudo_inertia(phi: np.ndarray, n: int) -> float:
@@ -216,8 +226,12 @@ def lyapunov_run(
         K1=tuple(K1), K2=tuple(K2), K4=K4, lam=LAM, phi_bound=0.0,
         adapt_gain=ADAPT if adaptation > 0 else 0.0, physical_projection=projection,
     )  # fmt: skip
-    ctrl = TrackingController(robot, CAMERA, gains, phi0=0.5 * phi)
-    Gamma = adaptation_gain(robot, 0.5 * phi)
+    ctrl = TrackingController(robot, CAMERA, gains, phi0=0.5 * phi, q_posture=Q0)
+    Gamma = adaptation_gain(robot, 0.5 * phi, ctrl.Gamma) if adaptation > 0 else None
+    if Gamma is None:  # the test adapts with the controller's K5⁻¹ had it adapted
+        Gamma = adaptation_gain(robot, 0.5 * phi, TrackingController(
+            robot, CAMERA, gains.with_values(adapt_gain=ADAPT), phi0=0.5 * phi, q_posture=Q0
+        ).Gamma)  # fmt: skip
     calls: list = []
     recording_regressor(robot, calls)
     side = np.cross(TARGET - scene.pose(Q0)[:3, 3], [0.0, 0.0, 1.0])
@@ -264,11 +278,11 @@ def lyapunov_run(
 @pytest.mark.parametrize(
     ("offset", "end_ratio", "dissipation_rel"),
     [
-        # measured: V 0.0303 -> 0.0166 (0.55x); drop 0.01373 against 0.01197 (14.7 %: the
-        # zero-order hold at 10 ms; 5.8 % at 2 ms); largest ΔV −2.5e-10
+        # measured: V 0.0275 -> 0.0147 (0.53x); drop 0.01283 against 0.01156 (11.0 %: the
+        # zero-order hold at 10 ms); largest ΔV −8.1e-9
         pytest.param(0.0, 0.6, 0.3, id="x_hat-on-the-point"),
-        # measured: V 239.6 -> 0.0166 (6.9e-5x, ½ξᵀξ in px² m² dominates at first); drop 239.62
-        # against 233.78 (2.5 %, Euler on ξ); largest ΔV −3.6e-8
+        # measured: V 239.6 -> 0.0146 (6.1e-5x, ½ξᵀξ in px² m² dominates at first); drop 239.62
+        # against 233.78 (2.5 %, Euler on ξ); largest ΔV −4.3e-8
         pytest.param(0.01, 1.4e-4, 0.05, id="x_hat-1cm-off-the-ray"),
     ],
 )
@@ -287,9 +301,9 @@ def test_adaptation_makes_the_papers_lyapunov_function_decrease(
     drop = V[0] - V[-1]
     dissipated = -np.trapezoid(run["V_dot"], dx=DT)
     assert drop == pytest.approx(dissipated, rel=dissipation_rel)
-    exact = run["step_error"] < 3e-11  # measured 1.0e-11, 9.2e-12 (relative)
-    assert np.mean(exact) > 0.9 and np.all(exact[10:])  # measured: all but the first 2 (3)
-    assert run["longer"].max() < 3e-11 and run["reversed"].max() == 0  # rounding: 3.5e-12
+    exact = run["step_error"] < 3e-11  # measured 1.8e-12 (relative)
+    assert np.mean(exact) > 0.9 and np.all(exact[12:])  # measured: all but the first 11
+    assert run["longer"].max() < 3e-11 and run["reversed"].max() == 0  # rounding: 1.7e-12
 
 
 def test_physical_projection_keeps_the_lyapunov_function_non_increasing() -> None:
@@ -298,18 +312,18 @@ def test_physical_projection_keeps_the_lyapunov_function_non_increasing() -> Non
     brings φ̂ no farther from it. In this run (33) alone takes φ̂ out of the physical set
     (a body's pseudo-inertia gets a negative eigenvalue), so the projection acts."""
     free = lyapunov_run(+1.0, 2.0, projection=False)
-    assert min(free["least"]) < -5e-3  # measured −9.8e-3 (relative; the flat link 1)
+    assert min(free["least"]) < -5e-3  # measured −1.76e-2 (relative; the flat link 1)
     run = lyapunov_run(+1.0, 2.0, projection=True)
     assert min(run["least"]) >= -1e-9  # physical at every period
     assert np.diff(run["V"]).max() <= 0.0
-    assert run["V"][-1] < 0.6 * run["V"][0]  # measured 0.53x (0.56x without the projection)
+    assert run["V"][-1] < 0.6 * run["V"][0]  # measured 0.50x (0.53x without the projection)
 
 
 def test_adaptation_with_the_wrong_sign_makes_it_grow() -> None:
     """The same loop with φ̂̇ = +K5⁻¹ Fᵀ s_q: V grows (the loop then diverges)."""
-    V = lyapunov_run(-1.0, 0.3)["V"]
-    assert np.diff(V).max() > 0.0  # measured 2.58 in one period
-    assert V[-1] > 70 * V[0]  # measured 0.0303 -> 4.82 in 0.3 s (159x)
+    V = lyapunov_run(-1.0, 0.2)["V"]  # (by 0.3 s the arm reaches a singular image Jacobian)
+    assert np.diff(V).max() > 0.0  # measured 0.15 in one period
+    assert V[-1] > 8 * V[0]  # measured 0.0275 -> 0.465 in 0.2 s (16.9x)
 
 
 MOVING_RATE_TOL = 1.2e-3  # the moving-camera case's tolerance on the decay rate

@@ -64,3 +64,19 @@ def test_generated_arm_tracks(tmp_path, seed):
     s = run(settings, gains).summary
     assert not s["diverged"]
     assert s["image_error_rms_px"] <= 2 * TRACKED[seed]
+
+
+@pytest.mark.slow
+def test_a_heavy_arm_with_a_light_wrist_learns_its_weight_from_half_the_parameters(tmp_path):
+    # gen004, Puma pattern: 9.2 kg m² at the shoulder, 1.4e-4 at the wrist, every dynamic
+    # parameter of the model × 0.5. Measured RMS over t ≥ 5 s of 10 s: 1.20 px (with K5⁻¹
+    # normalised by the arm's mean inertia alone, ~29 px: the wrist's weight was learnt on
+    # the shoulder's time scale)
+    gains, sim = load_config(None)
+    settings = replace(
+        SimSettings(**sim), robot=str(write_arm(4, tmp_path)), duration=10.0, settle=5.0,
+        param_scale=0.5,
+    )  # fmt: skip
+    s = run(settings, gains).summary
+    assert not s["diverged"]
+    assert s["image_error_rms_px"] <= 2.0

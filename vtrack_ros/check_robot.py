@@ -164,7 +164,8 @@ def _joints(out: Findings, desc: RobotDescription, model, controller, report) ->
     loops = ", ".join(f"{k} {v:.2g}" for k, v in report.loops.items())
     out.lines += [
         f"  K1, K2 {source}: K2 diag ({K2}) N m/(px² m) s; adaptation K5⁻¹ = {g.adapt_gain:g} "
-        f"scale² / {controller.inertia_scale:.3g} kg m² (mean joint inertia)",
+        f"scale² / {controller.inertia_scale:.3g} kg m² (mean joint inertia; a joint's "
+        "armature and friction over its own, links the loop at rest barely sees raised)",
         f"  per-period loop gains: the modes of h·H⁻¹(K1 + D̂ᵀK2D̂) {modes[0]:.2g} to "
         f"{modes[-1]:.2g} (reverse above 1, diverge above 2), the adaptation "
         f"{report.adaptation_loop:.2g}, {loops}",

@@ -34,6 +34,7 @@ from vtrack_ros.core.gains import (
     LEAST_MODE,
     ControllerOptions,
     Gains,
+    adaptation_gain,
     coulomb_limit,
     effective_inertia,
     model_gains,
@@ -210,9 +211,11 @@ class TrackingController:
         self.K1 = K1 if g.from_model("K1") else np.diag(g.vec("K1", self.n))
         self.K2 = K2 if g.from_model("K2") else np.diag(g.vec("K2", 2))
         self.inertia_scale = float(np.mean(np.diag(H_eff)))
-        self.Gamma = g.adapt_gain * self.scales**2 / self.inertia_scale * self.adapts
         K_s = self.K1 + D.T @ self.K2 @ D
         self._K_s_root_inv = np.linalg.inv(np.linalg.cholesky(0.5 * (K_s + K_s.T)))
+        W = self._K_s_root_inv @ self.robot.gravity_regressor(self.q_posture)
+        Gamma = adaptation_gain(self.scales, H_eff, W, g.adapt_gain, self.period)
+        self.Gamma = Gamma * self.adapts
         H_inv = np.linalg.inv(H + LEAST_MODE * np.eye(self.n))  # a massless joint: ~1/LEAST_MODE
         rate = max(float(np.max(self.lam)), g.null_gain, g.limit_gain)
         self.coulomb_limit = coulomb_limit(

@@ -26,6 +26,8 @@ class Gains:
     dynamics does not grow with the arm's size: on the 3-DOF arm h̄ = 0.0167 kg m², and
     γ = 8.4 would be the former γ = 500 without h̄; without it a UR5 diverged). The default
     γ = 4 keeps a margin for actuation delay: at 8.4 the Panda diverged with 10 ms of it.
+    K5⁻¹'s values per parameter: :func:`adaptation_gain` (a joint's own inertia for its
+    armature and friction; links the loop at rest barely sees raised to a floor).
     Each step is bounded for the sampled loop (ADAPT_LOOP_GAIN, ADAPT_STEP, the Coulomb
     parameters by :func:`coulomb_limit`; :meth:`TrackingController._adapt`).
     ``coulomb_scale`` [N m] is the floor of the Coulomb parameters (an addition to the paper's
@@ -129,6 +131,11 @@ FLOOR_LOOP_GAIN = 0.5  # h · λmax(H⁻¹ K1) the inertia floor may raise K1 to
 ADAPT_LOOP_GAIN = 0.5  # h · tr(K⁻¹ F K5⁻¹ Fᵀ) per adaptation step, at most
 ADAPT_STEP = 0.1  # |Δφ̂_i| ≤ ADAPT_STEP · scale_i per period
 LEAST_MODE = 1e-12  # kg m²: least mode of H̃ (keeps K1 positive definite)
+# Each link's body parameters adapt, at rest, with at least REST_LOOP_GAIN / (links whose
+# gravity it sees) of the loop gain h·tr(K⁻¹ F K5⁻¹ Fᵀ) (2/5 of ADAPT_LOOP_GAIN in all),
+# their γ raised at most REST_RAISE times
+REST_LOOP_GAIN = 0.2
+REST_RAISE = 300.0
 
 
 def effective_inertia(
@@ -212,3 +219,39 @@ class ControllerOptions:
         if self.controller_type not in CONTROLLER_TYPES:
             allowed = ", ".join(CONTROLLER_TYPES)
             raise GainError(f"controller_type {self.controller_type!r}: use one of {allowed}")
+
+
+def adaptation_gain(
+    scales: np.ndarray,
+    H_eff: np.ndarray,
+    W: np.ndarray,
+    adapt_gain: float,
+    period: float,
+) -> np.ndarray:
+    """K5⁻¹ (n_phi,), constant and positive: γ scale_i² / h_i, φ ordered as
+    :class:`~vtrack_ros.core.robot.RobotModel`'s (10 body parameters per link, then armature,
+    viscous and Coulomb friction per joint); ``scales`` (n_phi,), ``H_eff`` H̃(q_posture)
+    (n, n), ``W`` = K_s^(-1/2) F_g(q_posture) (n, n_phi), the gravity regressor at rest
+    weighted by the sampled damping, ``period`` h [s].
+
+    h_i is the inertia the parameter acts through, so that its loop runs at the same rate on
+    any arm: a joint's armature and viscous friction, its own H̃_kk; the bodies and the
+    Coulomb parameters h̄ = mean diag H̃, and a link whose gravity the loop at rest sees less
+    than REST_LOOP_GAIN / (links seen) (a light wrist on a heavy arm, or a link near the
+    axes) has its γ raised to that, at most REST_RAISE times: otherwise its weight is learnt
+    on the arm's slowest time scale and stands as an image error. A departure from (33)'s
+    scalar gain only in K5's values (constant, diagonal, positive: (41) holds as it is)."""
+    n = len(H_eff)
+    inertia = np.diag(H_eff)
+    mean = float(np.mean(inertia))
+    gamma = adapt_gain * scales**2 / mean
+    gamma[10 * n : 12 * n] *= np.tile(mean / inertia, 2)  # armature, viscous friction
+    link = period * (gamma[: 10 * n] * np.einsum("ij,ij->j", W[:, : 10 * n], W[:, : 10 * n]))
+    link = link.reshape(n, 10).sum(axis=1)  # each link's part of the loop at rest
+    seen = link > 1e-9 * max(float(link.max()), np.finfo(float).tiny)
+    raise_ = np.ones(n)
+    if np.any(seen):
+        each = REST_LOOP_GAIN / np.count_nonzero(seen)
+        raise_[seen] = np.clip(each / link[seen], 1.0, REST_RAISE)
+    gamma[: 10 * n] *= np.repeat(raise_, 10)
+    return gamma
