@@ -157,7 +157,7 @@ def inertial_only(names: list[str]):
     :func:`closed_loop.run` whose φ̂(0) keeps only the 10 inertial parameters per link of the
     φ̂(0) run gives it (armature, friction and whatever else the model adds after them set to
     0). Those entries still adapt by (33), from the
-    floor of their kind (:func:`~vtrack_ros.core.controller.parameter_scales`)."""
+    floor of their kind (:func:`~vtrack_ros.core.adaptation.parameter_scales`)."""
     keep = np.array([not n.endswith((".armature", ".friction", ".coulomb")) for n in names])
 
     def make(robot, camera, gains, options=None, phi0=None, **kw) -> TrackingController:

@@ -40,7 +40,7 @@ from system import PERIOD, ROBOT, System  # noqa: E402
 from vtrack_ros import topics  # noqa: E402
 from vtrack_ros.analysis.bag import Recording  # noqa: E402
 from vtrack_ros.analysis.metrics import error_norm, periods_missed  # noqa: E402
-from vtrack_ros.core.controller import parameter_scales  # noqa: E402
+from vtrack_ros.core.adaptation import parameter_scales  # noqa: E402
 from vtrack_ros.paths import config_path  # noqa: E402
 
 MAX_ERROR_PX = 20.0  # |Δy| bound after the first 2 s (noise 2 grey levels: about 1 px RMS)

@@ -12,8 +12,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from vtrack_ros.core.adaptation import parameter_scales
 from vtrack_ros.core.camera import Camera
-from vtrack_ros.core.controller import TrackingController, parameter_scales
+from vtrack_ros.core.controller import TrackingController
 from vtrack_ros.core.gains import ControllerOptions, Gains
 from vtrack_ros.core.physical import (
     PhysicalSet,

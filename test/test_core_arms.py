@@ -19,8 +19,8 @@ import pytest
 from vtrack_ros.commands import simulate
 from vtrack_ros.core import jacobians as jac
 from vtrack_ros.core.baselines import make_controller
-from vtrack_ros.core.camera import Camera
-from vtrack_ros.core.controller import MAX_ELAPSED, TrackingController, initial_x_hat
+from vtrack_ros.core.camera import Camera, initial_x_hat
+from vtrack_ros.core.controller import MAX_ELAPSED, TrackingController
 from vtrack_ros.core.estimators import FeatureRates
 from vtrack_ros.core.gains import ControllerOptions, Gains, model_gains
 from vtrack_ros.core.plant import Plant

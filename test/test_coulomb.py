@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from vtrack_ros.closed_loop import run
-from vtrack_ros.core.controller import parameter_scales
+from vtrack_ros.core.adaptation import parameter_scales
 from vtrack_ros.core.physical import PhysicalSet
 from vtrack_ros.core.robot import RobotModel
 from vtrack_ros.paths import config_path

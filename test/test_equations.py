@@ -16,8 +16,9 @@ import pinocchio as pin
 import pytest
 
 from vtrack_ros.core import jacobians as jac
+from vtrack_ros.core.adaptation import parameter_scales
 from vtrack_ros.core.camera import Camera
-from vtrack_ros.core.controller import TrackingController, parameter_scales
+from vtrack_ros.core.controller import TrackingController
 from vtrack_ros.core.gains import REST_RAISE, Gains
 from vtrack_ros.core.robot import COULOMB_EPS, RobotModel
 from vtrack_ros.paths import config_path

@@ -34,8 +34,7 @@ import numpy as np
 
 from vtrack_ros.analysis.metrics import summarize
 from vtrack_ros.core.baselines import make_controller
-from vtrack_ros.core.camera import Camera, miscalibrated
-from vtrack_ros.core.controller import initial_x_hat
+from vtrack_ros.core.camera import Camera, initial_x_hat, miscalibrated
 from vtrack_ros.core.description import load_description
 from vtrack_ros.core.estimators import FeatureRates
 from vtrack_ros.core.gains import ControllerOptions, Gains

@@ -20,7 +20,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure, SubFigure
 
 from vtrack_ros.analysis.bag import BagError, Recording, Series, open_run
-from vtrack_ros.core.controller import parameter_scales
+from vtrack_ros.core.adaptation import parameter_scales
 from vtrack_ros.core.robot import INERTIA_NAMES
 
 COLORS = ("tab:blue", "tab:orange", "tab:green")
@@ -146,7 +146,7 @@ def _symbol(name: str) -> str:
 def kind_groups(phi: np.ndarray) -> list[tuple[str, np.ndarray, list[str]]] | None:
     """Per kind of :data:`KINDS`: (axis label, the indices of φ̂ (N, p) shown, their labels):
     the at most SHOWN_PER_KIND that change most relative to the controller's scale of each
-    parameter (:func:`~vtrack_ros.core.controller.parameter_scales`); None for another layout."""
+    parameter (:func:`~vtrack_ros.core.adaptation.parameter_scales`); None for another layout."""
     names = phi_layout(phi.shape[1])
     if names is None:
         return None

@@ -148,3 +148,10 @@ def miscalibrated(
         intrinsic_matrix(fx * s, fy * s, cx + o, cy + o), camera.width, camera.height,
         camera.T_ec @ delta,
     )  # fmt: skip
+
+
+def initial_x_hat(camera: Camera, T_e: np.ndarray, y: np.ndarray, depth: float) -> np.ndarray:
+    """x̂(0) (3,): the point on the ray through pixel y at camera depth ``depth`` [m]."""
+    ray = np.linalg.solve(camera.K, np.array([y[0], y[1], 1.0]))  # z = 1 in the camera frame
+    p_e = camera.T_ec @ np.append(depth * ray, 1.0)
+    return (T_e @ p_e)[:3]

@@ -32,7 +32,7 @@ class Gains:
     parameters by :func:`coulomb_limit`; :meth:`TrackingController._adapt`).
     ``coulomb_scale`` [N m] is the floor of the Coulomb parameters (an addition to the paper's
     φ, :mod:`vtrack_ros.core.robot`), whose φ̂(0) is 0: 0.05 adapts them to a plant's 0.02 N m
-    within 10 s (core/controller.py's _SCALE_FLOOR says what the other values cost); 0 leaves
+    within 10 s (core/adaptation.py's _SCALE_FLOOR says why); 0 leaves
     them at φ̂(0), the paper's φ (config/paper_as_printed.yaml: its pure sgn K3 term and dry
     friction adapting at 0.05 diverge together).
 

@@ -36,8 +36,8 @@ import numpy as np
 
 from vtrack_ros.core import jacobians as jac
 from vtrack_ros.core import marker
-from vtrack_ros.core.camera import Camera
-from vtrack_ros.core.controller import StepResult, TrackingController, initial_x_hat
+from vtrack_ros.core.camera import Camera, initial_x_hat
+from vtrack_ros.core.controller import StepResult, TrackingController
 from vtrack_ros.core.gains import ControllerOptions, Gains, effective_inertia, model_gains
 from vtrack_ros.core.robot import RobotModel
 
@@ -154,7 +154,7 @@ class MultiPointController(TrackingController):
 
     def rays(self, T_e: np.ndarray, y: np.ndarray, depth: float) -> np.ndarray:
         """x (N, 3): the points on the rays through the pixels y (2N,) at camera depth
-        ``depth`` [m] (:func:`~vtrack_ros.core.controller.initial_x_hat` per point)."""
+        ``depth`` [m] (:func:`~vtrack_ros.core.camera.initial_x_hat` per point)."""
         y = np.asarray(y, dtype=float).reshape(-1, 2)
         return np.array([initial_x_hat(self.camera, T_e, yi, depth) for yi in y])
 
