@@ -88,8 +88,9 @@ PARAMS = (
     Param("boundary", G.boundary, "boundary layer of sgn(s_q) [rad/s]; 0 = sgn", min=0.0),
     Param("K4", G.K4, "observer gain [1/s], per image axis", min=0.0, exclusive_min=True,
           per_axis=2),
-    Param("adapt_gain", G.adapt_gain, "adaptation gain γ: K5⁻¹ = γ diag(scale²) / h̄, h̄ the mean "
-          "joint inertia at q_posture, each step bounded for the sampled loop; 0 = none",
+    Param("adapt_gain", G.adapt_gain, "adaptation gain γ: K5⁻¹ = γ diag(scale²) / h, h the "
+          "inertia each parameter acts through at q_posture (README, Gains), each step bounded "
+          "for the sampled loop; 0 = none",
           min=0.0),
     Param("coulomb_scale", G.coulomb_scale, "adaptation scale floor of φ̂'s Coulomb friction "
           "parameters [N m] (K5⁻¹ grows with its square); 0 = not adapted, as in the paper's φ",
