@@ -1,40 +1,33 @@
 """ROS-free PyBullet world: the URDF's arm with geared motors, the eye-in-hand camera, a target.
 
-The URDF is any robot's (``package://`` meshes and URDF URIs resolved, missing meshes replaced
-by primitives with one warning, see :mod:`sim_bridge.urdf`); ``joints`` are the controlled
-joints, the URDF's other movable joints are locked (fixed joints for Bullet, locked joints
-for pinocchio) at their initial positions.
+The URDF is any robot's (URIs resolved, missing meshes replaced by primitives with one
+warning: :mod:`sim_bridge.urdf`); the movable joints not in ``joints`` are locked.
 
 Physics (one :class:`Arm` per Bullet client, DIRECT mode, fixed base, gravity −9.81 z):
 
 - Bullet's default joint motors are disabled (VELOCITY_CONTROL, force 0), link linear and
   angular damping and Bullet's joint damping are set to 0; the bridge applies the torques and
   the friction itself, every physics step (TORQUE_CONTROL lasts one step).
-- Bullet has no rotor inertia, and its integrator (semi-implicit Euler, q̇ ← q̇ + h q̈,
-  q ← q + h q̇) takes a friction torque −b q̇ explicitly: unstable once h b / I > 2 (a light
-  wrist with vendor damping: h b / I of 100 and more). So the motors' reflected inertia
-  I_a = J_r N² (armature, from the URDF's ``<transmission>``, read by :class:`RobotModel`) and
-  the viscous friction b (``<dynamics damping>``) are the bridge's: each step the acceleration
+- Bullet has no rotor inertia and takes a friction torque −b q̇ explicitly (unstable once
+  h b / I > 2). So the motors' reflected inertia I_a = J_r N² (armature, the URDF's
+  ``<transmission>``) and the viscous friction b (``<dynamics damping>``) are the bridge's:
+  each step the acceleration
   q̈ = (H + diag(I_a + h b))⁻¹ (τ − c − b q̇) comes from pinocchio's ABA of the same URDF
   (:func:`vtrack_ros.core.plant.damped_model`), and Bullet is given τ_pb = τ − b q̇ −
   (I_a + h b) q̈. Bullet then computes H_pb⁻¹ (τ_pb − c_pb), which is that same q̈ where its
   H_pb, c_pb are the URDF's H, c, and integrates it: (H + I_a)(q̇⁺ − q̇) / h = τ − c − b q̇⁺,
   the friction taken at the new velocity (linearly implicit Euler), stable for any damping.
   Only a joint-limit contact, which Bullet resolves without knowing I_a, departs from this,
-  and a link whose inertia Bullet had to repair (below) by what the repair changes
-  (test_sim_world compares with pinocchio). A state that is not finite after a step raises
-  :class:`vtrack_ros.core.plant.PlantError` naming the time and the joint.
-- Commanded torques τ are clipped to the URDF's effort limits; that clipped τ is the
-  "applied effort" reported.
-- A URDF inertia that is not physically possible (which Bullet refuses and sets to zero) is
-  raised to the nearest valid one (:mod:`sim_bridge.urdf`), with a warning when the link
-  moves; the moments about an axis that can only turn about another are free.
+  and a link whose inertia had to be repaired (below) (test_sim_world compares with
+  pinocchio). A state not finite after a step raises :class:`~vtrack_ros.core.plant.PlantError`.
+- Torques τ are clipped to the URDF's effort limits (the "applied effort" reported).
+- A URDF inertia that is not physically possible (Bullet zeroes it) is raised to the nearest
+  valid one (:mod:`sim_bridge.urdf`), with a warning when the link moves.
 - Joint vectors are in the controlled joints' order, the chain's root to tip
   (:func:`~vtrack_ros.core.robot.urdf_joints`); ``joints`` must list them so.
 
-Camera poses come from the URDF's forward kinematics (pinocchio, double precision) at the
-camera frame (the link the camera is mounted on) times ``hand_eye``, the optical frame
-(+z forward, +x right, +y down) in that link, as the controller mounts it.
+Camera poses: the URDF's forward kinematics (pinocchio) at the camera link times ``hand_eye``,
+the optical frame (+z forward, +x right, +y down), as the controller mounts it.
 """
 
 from __future__ import annotations

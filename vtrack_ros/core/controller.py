@@ -1,11 +1,10 @@
 """The paper's tracking controller (23), observer (30)-(32) and adaptation (33).
 
-``TrackingController.step(q, q̇, y, ẏ, dt)`` computes the torque for the current sample and
-then integrates x̂ and φ̂ over the period (explicit Euler, once per control period; with
-``deferred=True`` the integration waits for :meth:`TrackingController.finish`, so that a node
-sends τ first: the torque does not depend on it): the
-common part (posture, x̂(0), prediction, kinematics) in :meth:`TrackingController.step`, the
-paper's law whole in :meth:`TrackingController.law`. The baselines (``no_adaptation``,
+``TrackingController.step(q, q̇, y, ẏ, dt)`` computes the torque for the current sample, then
+integrates x̂ and φ̂ over the period (explicit Euler; with ``deferred=True`` in
+:meth:`TrackingController.finish`, so that a node sends τ first): the common part (posture,
+x̂(0), prediction, kinematics) in :meth:`~TrackingController.step`, the law in
+:meth:`~TrackingController.law`. The baselines (``no_adaptation``,
 ``no_observer``, ``kinematic_ibvs``) are small subclasses behind the same ``step`` in
 :mod:`vtrack_ros.core.baselines`, whose :func:`~vtrack_ros.core.baselines.make_controller`
 builds the law that ``ControllerOptions.controller_type`` names.
@@ -35,12 +34,9 @@ from vtrack_ros.core.redundancy import JointLimits, limit_velocity, posture_velo
 from vtrack_ros.core.robot import RobotModel
 
 _DIRECTIONAL_STEP = 1e-6  # s: step of the directional derivative for q̈̄_r
-# Integration of x̂ and φ̂ over a step's dt (the true time since the last step, e.g. after the
-# process was descheduled): x̂ in Euler sub-steps of at most MAX_SUBSTEP, re-evaluating (30);
-# both over at most MAX_ELAPSED, since the rates of a longer gap were never measured and
-# integrating a whole stall's gap with them makes the torque jump after it (test_core_arms)
-MAX_SUBSTEP = 0.01  # s
-MAX_ELAPSED = 0.02  # s: two periods at 100 Hz
+# x̂ and φ̂ integrate over a step's true dt in Euler sub-steps of (30), over at most two
+# periods: a stall's whole gap, at rates never measured, makes the torque jump (test_core_arms)
+MAX_SUBSTEP, MAX_ELAPSED = 0.01, 0.02  # s
 
 
 @dataclass(frozen=True)
@@ -63,14 +59,11 @@ class StepResult:
 class TrackingController(Adaptation):
     """Wang–Liu–Chen controller for an eye-in-hand arm (the paper's eqs. 16–33).
 
-    ``adapts`` / ``observes``: whether (33) and (30) run (the ablations switch one off);
-    ``kind``: the ``controller_type`` this class implements
-    (:func:`vtrack_ros.core.baselines.make_controller` picks the class by it).
-
-    ``robot`` is the controller's model (its kinematics are trusted; its dynamic parameters
-    give φ̂(0) unless ``phi0`` is given); ``y_d`` defaults to the principal point;
-    ``q_posture`` (n,), the posture of the null-space term and the pose at which K1 and K2
-    are derived from the model, defaults to the first q given to :meth:`step`.
+    ``adapts`` / ``observes``: whether (33) and (30) run; ``kind``: the ``controller_type``
+    this class implements (:func:`vtrack_ros.core.baselines.make_controller`). ``robot`` is
+    the controller's model (kinematics trusted; its parameters give φ̂(0) unless ``phi0``
+    is); ``y_d`` defaults to the principal point; ``q_posture`` (n,), where the null space
+    pulls and the gains are made, defaults to the first q given to :meth:`step`.
     """
 
     kind = "paper"
