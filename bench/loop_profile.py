@@ -281,8 +281,13 @@ def run_data(r: dict) -> dict:
 
 def simulate_child(runs: int) -> int:
     """``--simulate-child N``: N timed loops of ``vtrack simulate`` (defaults) of the tree that
-    comes first on sys.path (PYTHONPATH); one JSON line per run on stdout."""
-    from vtrack_ros.commands import simulate
+    comes first on sys.path (PYTHONPATH); one JSON line per run on stdout. The command's module
+    is vtrack_ros.commands.simulate, or vtrack_ros.simulate in a tree from before the
+    commands had a package of their own (a baseline)."""
+    try:
+        from vtrack_ros.commands import simulate
+    except ImportError:
+        from vtrack_ros import simulate
 
     loop, out = simulate.run, sys.stdout
 
