@@ -51,6 +51,22 @@ def installed_env(prefix: Path) -> dict[str, str]:
     return env
 
 
+def installed_python(
+    code: str, install: Path, cwd: Path, timeout: float
+) -> subprocess.CompletedProcess:
+    """``python -c code`` against the install (not the source tree); asserts it succeeded."""
+    done = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=cwd,
+        env=installed_env(install),
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+    assert done.returncode == 0, done.stderr
+    return done
+
+
 def test_executables_where_ros2_run_finds_them(install: Path) -> None:
     for name in EXECUTABLES:
         exe = install / "lib" / PACKAGE / name
@@ -98,15 +114,7 @@ def test_installed_package_finds_its_share_directory(install: Path, tmp_path: Pa
     code = (
         "from vtrack_ros import paths; print(paths.__file__); print(paths.config_path('sim.yaml'))"
     )
-    done = subprocess.run(
-        [sys.executable, "-c", code],
-        cwd=tmp_path,
-        env=installed_env(install),
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
-    assert done.returncode == 0, done.stderr
+    done = installed_python(code, install, tmp_path, timeout=60)
     module, config = done.stdout.split()
     assert Path(module).is_relative_to(install)  # the installed copy, not the source tree
     assert Path(config) == install / "share" / PACKAGE / "config" / "sim.yaml"
@@ -118,15 +126,7 @@ def test_installed_package_loads_every_shipped_robot(install: Path, tmp_path: Pa
         "from vtrack_ros.core.description import load_description, shipped_robots\n"
         "for name in shipped_robots(): print(name, load_description(name).urdf_path.name)"
     )
-    done = subprocess.run(
-        [sys.executable, "-c", code],
-        cwd=tmp_path,
-        env=installed_env(install),
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert done.returncode == 0, done.stderr
+    done = installed_python(code, install, tmp_path, timeout=120)
     shipped = sorted(p.stem for p in (ROOT / "config" / "robots").glob("*.yaml"))
     assert [line.split()[0] for line in done.stdout.splitlines()] == shipped
 
