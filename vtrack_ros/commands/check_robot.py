@@ -93,8 +93,9 @@ def inspect(
             camera,
             gains,
             ControllerOptions(settings.controller_type, torque_limit=model.effort_limit),
-            q_posture=desc.q0,
         )
+        # the gains for the period the tools run at, as the controller's first step makes them
+        controller.set_posture(desc.q0, settings.control_period)
         # no physics_period: the plants integrate the viscous friction implicitly, so their
         # step is not bounded by it (the table gives the bound an explicit plant would have)
         report = analyse(controller, settings.control_period)
